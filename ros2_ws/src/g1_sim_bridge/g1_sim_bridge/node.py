@@ -1,0 +1,307 @@
+"""ROS 2 bridge around the G1 simulator core: state out, joint targets in, reset/perturb services.
+
+Two clock modes behind one interface:
+- lockstep: every JointTargets message advances the simulation by one control period (20 ms) and the
+  new state is published; deterministic and as fast as the CPU allows.
+- realtime: a physics thread paces 1 kHz PD steps to the wall clock and publishes state at 50 Hz; the
+  latest targets are applied whenever they arrive, and stale targets put the robot in a damped hold.
+rclpy executors cannot hold 1 kHz, so the physics loop is the bridge's own thread, not a ROS timer.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Quaternion, Vector3
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from style_msgs.msg import FootContacts, JointTargets, RobotState
+from style_msgs.srv import Perturb, ResetSim
+
+from g1_robot import JOINT_NAMES
+from styleg1_bringup.interfaces import READY_LINE, TOPICS
+from g1_sim_bridge.model import ModelConfig
+from g1_sim_bridge.ros_convert import reference_frame_pose, wxyz_to_xyzw, xyzw_to_wxyz
+from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig, SimStatus
+
+
+
+def to_stamp(t: float) -> Time:
+    sec, nsec = divmod(int(round(t * 1e9)), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
+
+
+class TickStats:
+    """Lateness of each 1 kHz tick against its ideal wall-clock schedule (realtime mode)."""
+
+    def __init__(self) -> None:
+        self.errors_ms: list[float] = []
+        self.missed = 0
+
+    def add(self, lateness_s: float, period_s: float) -> None:
+        self.errors_ms.append(lateness_s * 1e3)
+        if lateness_s > period_s:
+            self.missed += 1
+
+    def summary(self) -> dict:
+        if not self.errors_ms:
+            return {"ticks": 0}
+        e = np.abs(np.asarray(self.errors_ms))
+        return {"ticks": len(e), "missed": self.missed, "p50_ms": float(np.percentile(e, 50)),
+                "p99_ms": float(np.percentile(e, 99)), "max_ms": float(e.max())}
+
+
+class G1BridgeNode(Node):
+    def __init__(self, args: argparse.Namespace):
+        super().__init__("g1_sim_bridge")
+        self.args = args
+        self.lock = threading.RLock()
+        self.sim = G1Sim(SimConfig(model=ModelConfig(timestep=1.0 / args.pd_rate, gain_set=args.gain_set)))
+        if args.randomize_seed >= 0:
+            self.sim.randomize(args.randomize_seed)
+        pub = lambda cls, name: self.create_publisher(cls, name, TOPICS[name].qos())  # noqa: E731
+        self.pub_state = pub(RobotState, "/g1/state")
+        self.pub_js = pub(JointState, "/g1/joint_states")
+        self.pub_imu = pub(Imu, "/g1/imu")
+        self.pub_gt = pub(Odometry, "/g1/ground_truth")
+        self.pub_contacts = pub(FootContacts, "/g1/contacts")
+        self.pub_clock = pub(Clock, "/clock")
+        self.create_subscription(JointTargets, "/g1/joint_targets", self.on_targets, TOPICS["/g1/joint_targets"].qos())
+        self.create_service(ResetSim, "/g1/reset", self.on_reset)
+        self.create_service(Perturb, "/g1/perturb", self.on_perturb)
+        self.commands = 0
+        self.rejected = 0
+        self._commands_since_reset = 0
+        self._last_error_log = 0.0
+        self.tick_stats = TickStats()
+        self._stop = threading.Event()
+        self._t_start_wall = time.monotonic()
+        self._t_start_cpu = time.process_time()
+        if args.mode == "lockstep":
+            # Until a controller answers, re-send the initial state so a late joiner can start the loop.
+            self.create_timer(0.25, self._announce)
+            self.publish_all()
+        else:
+            self.physics = threading.Thread(target=self._realtime_loop, name="physics", daemon=True)
+        self.get_logger().info(
+            f"G1 bridge up: mode={args.mode}, PD {args.pd_rate:.0f} Hz, gains '{args.gain_set}', "
+            f"randomization seed {args.randomize_seed}")
+
+    # ------------------------------------------------------------------ inputs
+    def on_targets(self, msg: JointTargets) -> None:
+        with self.lock:
+            try:
+                self.sim.set_targets(msg.positions, msg.velocities, msg.kp, msg.kd,
+                                     list(msg.joint_names) or None, msg.sequence)
+            except InvalidTargets as e:
+                self.rejected += 1
+                self.get_logger().error(f"rejected joint targets (seq {msg.sequence}): {e}")
+                if self.args.mode == "lockstep":
+                    self.publish_all()  # answer so a lockstep controller is not left waiting
+                return
+            self.commands += 1
+            self._commands_since_reset += 1
+            if self.args.mode == "lockstep":
+                self.sim.advance(self.args.control_period)
+                self._log_events()
+                self.publish_all()
+
+    def on_reset(self, req: ResetSim.Request, res: ResetSim.Response) -> ResetSim.Response:
+        with self.lock:
+            try:
+                if req.mode == ResetSim.Request.MODE_DEFAULT:
+                    self.sim.reset_default()
+                elif req.mode == ResetSim.Request.MODE_POSE:
+                    p, o = req.root_pose.position, req.root_pose.orientation
+                    self.sim.reset([p.x, p.y, p.z], xyzw_to_wxyz([o.x, o.y, o.z, o.w]), req.joint_positions,
+                                   joint_names=list(req.joint_names) or None, place_on_ground=req.place_on_ground)
+                elif req.mode == ResetSim.Request.MODE_REFERENCE_FRAME:
+                    pose = reference_frame_pose(req.reference, req.frame)
+                    self.sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
+                                   root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel,
+                                   joint_names=pose.joint_names, place_on_ground=req.place_on_ground)
+                else:
+                    raise InvalidPose(f"unknown reset mode {req.mode}")
+                if req.randomize:
+                    self.sim.randomize(int(req.seed))
+            except (InvalidPose, ValueError) as e:
+                res.success, res.message = False, f"reset refused: {e}"
+                self.get_logger().error(res.message)
+                return res
+            self._commands_since_reset = 0
+            res.success = True
+            res.message = f"reset to mode {req.mode}" + (f", randomization seed {req.seed}" if req.randomize else "")
+            self.get_logger().info(res.message)
+            self.publish_all()
+            return res
+
+    def on_perturb(self, req: Perturb.Request, res: Perturb.Response) -> Perturb.Response:
+        with self.lock:
+            try:
+                self.sim.push([req.force.x, req.force.y, req.force.z], [req.torque.x, req.torque.y, req.torque.z],
+                              req.duration_s, req.body)
+            except ValueError as e:
+                res.success, res.message = False, f"perturbation refused: {e}"
+                self.get_logger().error(res.message)
+                return res
+            res.success, res.message = True, f"pushing {req.body or 'pelvis'} for {req.duration_s:.2f} s"
+            return res
+
+    # ------------------------------------------------------------------ outputs
+    def _announce(self) -> None:
+        with self.lock:
+            if self._commands_since_reset == 0:
+                self.publish_all()
+
+    def _log_events(self) -> None:
+        for ev in self.sim.drain_events():
+            (self.get_logger().warn if not ev.startswith("OK") else self.get_logger().info)(ev)
+
+    def publish_all(self) -> None:
+        st = self.sim.state()
+        gt = self.sim.ground_truth()
+        stamp = to_stamp(st.sim_time)
+        names = list(JOINT_NAMES)
+        quat = Quaternion()
+        quat.x, quat.y, quat.z, quat.w = (float(v) for v in wxyz_to_xyzw(st.imu_quat_wxyz))
+        gyro = Vector3(x=float(st.imu_gyro[0]), y=float(st.imu_gyro[1]), z=float(st.imu_gyro[2]))
+        acc = Vector3(x=float(st.imu_acc[0]), y=float(st.imu_acc[1]), z=float(st.imu_acc[2]))
+
+        msg = RobotState()
+        msg.header.stamp, msg.header.frame_id = stamp, "pelvis"
+        msg.status, msg.status_text = int(st.status), st.status_text
+        msg.sim_step, msg.last_target_sequence = int(st.sim_step), int(st.last_target_sequence)
+        msg.joint_names = names
+        msg.joint_positions = st.joint_pos.tolist()
+        msg.joint_velocities = st.joint_vel.tolist()
+        msg.joint_efforts = st.joint_effort.tolist()
+        msg.imu_orientation, msg.imu_angular_velocity, msg.imu_linear_acceleration = quat, gyro, acc
+        self.pub_state.publish(msg)
+
+        js = JointState()
+        js.header.stamp = stamp
+        js.name = names
+        js.position, js.velocity, js.effort = msg.joint_positions, msg.joint_velocities, msg.joint_efforts
+        self.pub_js.publish(js)
+
+        imu = Imu()
+        imu.header.stamp, imu.header.frame_id = stamp, "imu_in_pelvis"
+        imu.orientation, imu.angular_velocity, imu.linear_acceleration = quat, gyro, acc
+        self.pub_imu.publish(imu)
+
+        od = Odometry()
+        od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, "world", "pelvis"
+        p = od.pose.pose.position
+        p.x, p.y, p.z = (float(v) for v in gt.base_pos)
+        o = od.pose.pose.orientation
+        o.x, o.y, o.z, o.w = (float(v) for v in wxyz_to_xyzw(gt.base_quat_wxyz))
+        rot = self.sim.data.xmat[self.sim.idx.root_body].reshape(3, 3)
+        v_b, w_b = rot.T @ gt.base_lin_vel_world, rot.T @ gt.base_ang_vel_world  # twist in the child frame
+        od.twist.twist.linear = Vector3(x=float(v_b[0]), y=float(v_b[1]), z=float(v_b[2]))
+        od.twist.twist.angular = Vector3(x=float(w_b[0]), y=float(w_b[1]), z=float(w_b[2]))
+        self.pub_gt.publish(od)
+
+        fc = FootContacts()
+        fc.header.stamp = stamp
+        fc.left, fc.right = bool(gt.foot_contact[0]), bool(gt.foot_contact[1])
+        fc.left_normal_force, fc.right_normal_force = float(gt.foot_force[0]), float(gt.foot_force[1])
+        self.pub_contacts.publish(fc)
+
+        self.pub_clock.publish(Clock(clock=stamp))
+
+    # ------------------------------------------------------------------ realtime loop
+    def _realtime_loop(self) -> None:
+        dt = self.sim.dt
+        publish_every = max(1, round(self.args.control_period / dt))
+        t0 = time.perf_counter()
+        k = 0
+        while not self._stop.is_set():
+            target = t0 + k * dt
+            now = time.perf_counter()
+            if target > now:
+                time.sleep(target - now)
+                now = time.perf_counter()
+            self.tick_stats.add(now - target, dt)
+            if now - target > 0.1:  # fell far behind (machine stalled): re-anchor instead of sprinting
+                t0, k = now, 0
+            with self.lock:
+                self.sim.step(1)
+                if self.sim.step_count % publish_every == 0:
+                    self._log_events()
+                    self.publish_all()
+            k += 1
+
+    def start(self) -> None:
+        if self.args.mode == "realtime":
+            self.physics.start()
+
+    def stop(self) -> dict:
+        self._stop.set()
+        if self.args.mode == "realtime" and self.physics.is_alive():
+            self.physics.join(timeout=2.0)
+        wall = time.monotonic() - self._t_start_wall
+        stats = {
+            "mode": self.args.mode, "wall_s": wall, "sim_time_s": self.sim.sim_time,
+            "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9),
+            "commands": self.commands, "rejected": self.rejected, "ticks": self.tick_stats.summary(),
+        }
+        return stats
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="g1_sim_bridge", description=__doc__.splitlines()[0])
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--pd-rate", type=float, default=1000.0, help="PD / physics rate, Hz")
+    ap.add_argument("--control-period", type=float, default=0.02, help="s advanced per command (lockstep)")
+    ap.add_argument("--gain-set", default="stiff", help="default PD gains (robot table gain set)")
+    ap.add_argument("--randomize-seed", type=int, default=-1, help=">= 0: domain randomisation draw")
+    ap.add_argument("--stats-out", type=Path, default=None, help="write loop timing / CPU figures (JSON) at exit")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
+    rclpy.init()
+    node = G1BridgeNode(args)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def _on_signal(signum, _frame):
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    node.start()
+    print(f"{READY_LINE} g1_sim_bridge pid={os.getpid()}", flush=True)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    stats = node.stop()
+    node.get_logger().info(f"bridge stopping: {json.dumps(stats)}")
+    if args.stats_out:
+        args.stats_out.parent.mkdir(parents=True, exist_ok=True)
+        args.stats_out.write_text(json.dumps(stats, indent=2))
+    executor.remove_node(node)
+    node.destroy_node()
+    if rclpy.ok():
+        rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""StyleG1 generator node package."""

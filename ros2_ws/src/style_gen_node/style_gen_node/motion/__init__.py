@@ -1,0 +1,1 @@
+"""Motion layer: skeleton, BVH I/O, HumanML3D features, J(.) and metrics (pure Python, no rclpy)."""

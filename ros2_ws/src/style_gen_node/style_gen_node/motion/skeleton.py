@@ -1,0 +1,173 @@
+"""Canonical 22-joint SMPL / HumanML3D skeleton and per-data-set joint mappings.
+
+Everything downstream (263-dim features, ``J(.)``, metrics, retargeting) indexes joints by
+the SMPL-22 order below, so the order, the parent table and the special index sets that the
+HumanML3D reference keeps as notebook globals live here, once, as named constants.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+#: SMPL-22 joint names in HumanML3D order (index = position in the 22x3 joint arrays).
+SMPL22_JOINT_NAMES: tuple[str, ...] = (
+    "pelvis",  # 0
+    "left_hip",  # 1
+    "right_hip",  # 2
+    "spine1",  # 3
+    "left_knee",  # 4
+    "right_knee",  # 5
+    "spine2",  # 6
+    "left_ankle",  # 7
+    "right_ankle",  # 8
+    "spine3",  # 9
+    "left_foot",  # 10
+    "right_foot",  # 11
+    "neck",  # 12
+    "left_collar",  # 13
+    "right_collar",  # 14
+    "head",  # 15
+    "left_shoulder",  # 16
+    "right_shoulder",  # 17
+    "left_elbow",  # 18
+    "right_elbow",  # 19
+    "left_wrist",  # 20
+    "right_wrist",  # 21
+)
+NUM_JOINTS: int = len(SMPL22_JOINT_NAMES)
+JOINT_INDEX: dict[str, int] = {n: i for i, n in enumerate(SMPL22_JOINT_NAMES)}
+
+#: Parent of every joint (-1 for the pelvis root).
+SMPL22_PARENTS: tuple[int, ...] = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19)
+
+#: HumanML3D kinematic chains (right leg, left leg, spine/head, right arm, left arm). The
+#: naive IK walks these chains; the arm chains start at spine3 but accumulate their rotation
+#: from the root, exactly like the reference, so the 6-D rotation block matches it.
+KINEMATIC_CHAINS: tuple[tuple[int, ...], ...] = (
+    (0, 2, 5, 8, 11),
+    (0, 1, 4, 7, 10),
+    (0, 3, 6, 9, 12, 15),
+    (9, 14, 17, 19, 21),
+    (9, 13, 16, 18, 20),
+)
+
+#: Rest direction of the bone ending at each joint (HumanML3D's "raw offsets", y up, the body
+#: facing +Z, its left side on +X; arms hang down). The naive IK measures rotations from these.
+RAW_OFFSETS: np.ndarray = np.array(
+    [
+        [0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, -1, 0],
+        [0, 1, 0], [0, -1, 0], [0, -1, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1],
+        [0, 1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, -1, 0], [0, -1, 0],
+        [0, -1, 0], [0, -1, 0], [0, -1, 0], [0, -1, 0],
+    ],
+    dtype=np.float64,
+)
+
+#: Foot joints used for contact labels: (ankle, foot) per side, as in HumanML3D.
+FOOT_LEFT: tuple[int, int] = (7, 10)
+FOOT_RIGHT: tuple[int, int] = (8, 11)
+#: Toe-level "foot" joints (the lowest joints), used by the FSF / skating metrics by default.
+FEET: tuple[int, int] = (10, 11)
+#: Facing joints in HumanML3D order: right hip, left hip, right shoulder, left shoulder.
+FACE_JOINTS: tuple[int, int, int, int] = (2, 1, 17, 16)
+#: Bones whose lengths set HumanML3D's uniform-skeleton scale ratio (right knee, right ankle).
+LEG_SCALE_JOINTS: tuple[int, int] = (5, 8)
+
+
+@dataclass(frozen=True)
+class JointMapping:
+    """How one data set's skeleton maps onto SMPL-22.
+
+    ``sources[k]`` lists ``(source_joint_name, weight)`` pairs whose weighted sum (weights sum
+    to 1) gives SMPL joint ``k``'s position. A plain rename is one pair with weight 1; a joint
+    the source lacks is an interpolation between source joints.
+    """
+
+    dataset: str
+    sources: tuple[tuple[tuple[str, float], ...], ...]
+    notes: str = ""
+
+    def __post_init__(self) -> None:
+        if len(self.sources) != NUM_JOINTS:
+            raise ValueError(f"{self.dataset}: mapping needs {NUM_JOINTS} entries, got {len(self.sources)}")
+        for k, terms in enumerate(self.sources):
+            total = sum(w for _, w in terms)
+            if not terms or abs(total - 1.0) > 1e-9:
+                raise ValueError(f"{self.dataset}: weights of {SMPL22_JOINT_NAMES[k]} sum to {total}, not 1")
+
+    def source_joints(self) -> set[str]:
+        """All source joint names the mapping reads."""
+        return {name for terms in self.sources for name, _ in terms}
+
+    def apply(self, positions: np.ndarray, joint_names: Sequence[str]) -> np.ndarray:
+        """Map source world positions ``(T, J_src, 3)`` to SMPL-22 ``(T, 22, 3)`` by name."""
+        index = {n: i for i, n in enumerate(joint_names)}
+        missing = sorted(self.source_joints() - set(index))
+        if missing:
+            raise KeyError(f"{self.dataset}: source skeleton lacks joints {missing}")
+        out = np.zeros(positions.shape[:-2] + (NUM_JOINTS, 3), dtype=np.float64)
+        for k, terms in enumerate(self.sources):
+            for name, w in terms:
+                out[..., k, :] += w * positions[..., index[name], :]
+        return out
+
+
+def _one(name: str) -> tuple[tuple[str, float], ...]:
+    return ((name, 1.0),)
+
+
+#: Bandai-Namco Research Motiondataset (both parts share one skeleton).
+#: The source has only Hips -> Spine -> Chest -> Neck for the trunk, SMPL has
+#: pelvis -> spine1 -> spine2 -> spine3 -> neck. Choice: spine1 = Spine, spine3 = Chest (the
+#: collars/arms hang off Chest, as they hang off spine3 in SMPL, so the arm chains keep their
+#: real parent), and spine2 = midpoint of Spine and Chest (a point on the rigid Spine->Chest
+#: bone, so its bone lengths stay constant over time and the naive IK stays well defined).
+#: Head = the Head joint (the base of the head, like SMPL's), not its End Site; feet = Toes.
+BANDAI_NAMCO_MAPPING = JointMapping(
+    dataset="bandai_namco",
+    sources=(
+        _one("Hips"),
+        _one("UpperLeg_L"),
+        _one("UpperLeg_R"),
+        _one("Spine"),
+        _one("LowerLeg_L"),
+        _one("LowerLeg_R"),
+        (("Spine", 0.5), ("Chest", 0.5)),
+        _one("Foot_L"),
+        _one("Foot_R"),
+        _one("Chest"),
+        _one("Toes_L"),
+        _one("Toes_R"),
+        _one("Neck"),
+        _one("Shoulder_L"),
+        _one("Shoulder_R"),
+        _one("Head"),
+        _one("UpperArm_L"),
+        _one("UpperArm_R"),
+        _one("LowerArm_L"),
+        _one("LowerArm_R"),
+        _one("Hand_L"),
+        _one("Hand_R"),
+    ),
+    notes="spine1=Spine, spine2=mid(Spine,Chest), spine3=Chest; joint_Root is ignored (it only moves "
+    "the whole body, which the Hips world position already includes).",
+)
+
+#: Mappings by data-set key, so callers pick one by name from config.
+MAPPINGS: Mapping[str, JointMapping] = {"bandai_namco": BANDAI_NAMCO_MAPPING}
+
+
+def bone_lengths(joints: np.ndarray) -> np.ndarray:
+    """Length of the bone ending at each joint (root: 0), for ``(..., 22, 3)`` positions."""
+    parents = np.array(SMPL22_PARENTS)
+    d = joints[..., 1:, :] - joints[..., parents[1:], :]
+    lengths = np.linalg.norm(d, axis=-1)
+    return np.concatenate([np.zeros(lengths.shape[:-1] + (1,)), lengths], axis=-1)
+
+
+def skeleton_offsets(joints_frame: np.ndarray) -> np.ndarray:
+    """HumanML3D-style offsets ``(22, 3)``: raw rest direction times the bone length of one frame."""
+    return RAW_OFFSETS * bone_lengths(np.asarray(joints_frame, dtype=np.float64))[:, None]

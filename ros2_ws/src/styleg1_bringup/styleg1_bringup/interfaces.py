@@ -1,0 +1,57 @@
+"""The ROS interface of StyleG1 in one table: topic names, message types and QoS.
+
+Nodes, the recorder, the bag reader and the tests take names and QoS from here, so a renamed topic or a
+changed durability cannot drift between publisher and subscriber.
+"""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+READY_LINE = "STYLEG1_READY"  # printed on stdout by every node once it serves
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    name: str
+    msgtype: str             # ROS 2 type name, e.g. "style_msgs/msg/RobotState"
+    depth: int = 10
+    reliable: bool = True
+    transient_local: bool = False
+
+    def qos(self):
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        return QoSProfile(
+            depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE if self.reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if self.transient_local else DurabilityPolicy.VOLATILE,
+        )
+
+    def msg_class(self):
+        pkg, kind, name = self.msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
+    TopicSpec("/style_gen/motion", "style_msgs/msg/HumanMotion", depth=5),
+    TopicSpec("/reference", "style_msgs/msg/RobotReference", depth=1, transient_local=True),
+    TopicSpec("/tracker/status", "style_msgs/msg/TrackingStatus", depth=10),
+    TopicSpec("/g1/joint_targets", "style_msgs/msg/JointTargets", depth=50),
+    TopicSpec("/g1/state", "style_msgs/msg/RobotState", depth=50),
+    TopicSpec("/g1/joint_states", "sensor_msgs/msg/JointState", depth=50),
+    TopicSpec("/g1/imu", "sensor_msgs/msg/Imu", depth=50),
+    TopicSpec("/g1/ground_truth", "nav_msgs/msg/Odometry", depth=50),
+    TopicSpec("/g1/contacts", "style_msgs/msg/FootContacts", depth=50),
+    TopicSpec("/clock", "rosgraph_msgs/msg/Clock", depth=50),
+)}
+
+SERVICES = {
+    "/style_gen/generate": "style_msgs/srv/GenerateMotion",
+    "/retarget/retarget": "style_msgs/srv/RetargetMotion",
+    "/g1/reset": "style_msgs/srv/ResetSim",
+    "/g1/perturb": "style_msgs/srv/Perturb",
+}
+ACTIONS = {"/tracker/track": "style_msgs/action/TrackReference"}
+
+BRIDGE_TOPICS = ("/g1/state", "/g1/joint_states", "/g1/imu", "/g1/ground_truth", "/g1/contacts", "/clock")

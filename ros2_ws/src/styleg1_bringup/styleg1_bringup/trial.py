@@ -1,0 +1,145 @@
+"""Run a recorded trial on the simulated G1: start the node graph, drive it, record a rosbag2, shut down.
+
+    python -m styleg1_bringup.trial stand --mode lockstep --duration 10 --out runs/stand
+
+`stand` holds the default pose with the pose commander (the bridge's acceptance trial). The run folder
+gets `bag/` (rosbag2, sqlite3), `logs/` (one log per process), `bridge_stats.json` and `summary.json`.
+A node that dies mid-trial ends the trial as failed with the reason; the bag stays readable.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from styleg1_bringup.graph import Graph, python_module
+from styleg1_bringup.interfaces import BRIDGE_TOPICS, TOPICS
+from styleg1_bringup.recorder import MATCHED_LINE
+
+
+@dataclass
+class TrialResult:
+    success: bool
+    reason: str
+    sim_time_s: float
+    wall_s: float
+    out: str
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    bridge_stats: dict = field(default_factory=dict)
+    message_counts: dict[str, int] = field(default_factory=dict)
+
+
+class ClockWatcher:
+    """Follows /clock from inside the trial process (its own rclpy context)."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock
+
+        self._rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("trial_monitor", context=self.ctx)
+        self.sim_time = 0.0
+        self.node.create_subscription(Clock, "/clock", self._on_clock, TOPICS["/clock"].qos())
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _on_clock(self, msg) -> None:
+        self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.ctx)
+
+
+def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, wall_timeout: float = 120.0,
+                    kill_bridge_at: float | None = None, randomize_seed: int = -1) -> TrialResult:
+    """Hold the default pose for `duration` simulated seconds while recording every bridge topic."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out} exists and is not empty")
+    out.mkdir(parents=True, exist_ok=True)
+    topics = [*BRIDGE_TOPICS, "/g1/joint_targets"]
+    t0 = time.monotonic()
+    reason, success = "", False
+    watcher: ClockWatcher | None = None
+    with Graph(out / "logs") as graph:
+        graph.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out / "bag",
+                                  "--topics", *topics, "--wait-publishers", *BRIDGE_TOPICS))
+        graph.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", mode, "--stats-out",
+                                  out / "bridge_stats.json", "--randomize-seed", randomize_seed))
+        if not graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30.0):
+            raise RuntimeError("recorder never saw the bridge's publishers (DDS discovery failed?)")
+        watcher = ClockWatcher()
+        graph.start(python_module("pose_commander", "g1_sim_bridge.pose_commander", "--mode", mode,
+                                  "--max-sim-time", duration))
+        killed = False
+        while True:
+            dead = {n: c for n, c in graph.dead().items() if not (killed and n == "g1_sim_bridge")}
+            if dead:
+                reason = "node(s) died: " + ", ".join(f"{n} (exit code {c})" for n, c in dead.items())
+                break
+            if killed:
+                reason = f"g1_sim_bridge killed at sim time {watcher.sim_time:.2f} s (fault injection)"
+                break
+            if watcher.sim_time >= duration - 1e-6:
+                success, reason = True, "completed"
+                break
+            if kill_bridge_at is not None and watcher.sim_time >= kill_bridge_at:
+                graph.kill("g1_sim_bridge")
+                killed = True
+                continue
+            if time.monotonic() - t0 > wall_timeout:
+                reason = f"wall-clock timeout after {wall_timeout:.0f} s at sim time {watcher.sim_time:.2f} s"
+                break
+            time.sleep(0.02)
+        sim_time = watcher.sim_time
+        time.sleep(0.3)  # let the recorder drain what is in flight
+        watcher.close()
+        codes = graph.stop(order=["pose_commander", "g1_sim_bridge", "trial_recorder"])
+    stats_path = out / "bridge_stats.json"
+    result = TrialResult(success, reason, sim_time, time.monotonic() - t0, str(out), codes,
+                         json.loads(stats_path.read_text()) if stats_path.is_file() else {})
+    from styleg1_bringup.bag import read_bag
+
+    result.message_counts = {t: len(d) for t, d in read_bag(out / "bag").items()}
+    (out / "summary.json").write_text(json.dumps(asdict(result), indent=2))
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="styleg1_bringup.trial", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="kind", required=True)
+    st = sub.add_parser("stand", help="hold the default pose (bridge acceptance trial)")
+    st.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    st.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
+    st.add_argument("--out", type=Path, default=None)
+    st.add_argument("--randomize-seed", type=int, default=-1)
+    st.add_argument("--kill-bridge-at", type=float, default=None, help="fault injection: SIGKILL the bridge at this sim time")
+    args = ap.parse_args(argv)
+    out = args.out or Path("runs") / f"stand-{time.strftime('%Y%m%d-%H%M%S')}"
+    print(f"[trial] domain {os.environ.get('ROS_DOMAIN_ID')}, writing {out}", flush=True)
+    res = run_stand_trial(out, args.mode, args.duration, kill_bridge_at=args.kill_bridge_at,
+                          randomize_seed=args.randomize_seed)
+    print(json.dumps(asdict(res), indent=2))
+    return 0 if res.success else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

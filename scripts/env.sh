@@ -1,0 +1,26 @@
+# StyleG1 environment: source it (every make target and entry script does).
+# Keeps DDS on loopback and gives each shell its own ROS domain unless one is set.
+_styleg1_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+export STYLEG1_ROOT="$_styleg1_root"
+export STYLEG1_DATA="${STYLEG1_DATA:-$(cd "$_styleg1_root/.." && pwd)/shared/data}"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# Domain 0..101 are the usable ones; derive one from the PID unless the caller chose.
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 90) + 10 ))}"
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+export PYTHONUNBUFFERED=1
+if [ -f "$_styleg1_root/.venv/bin/activate" ]; then
+  # shellcheck disable=SC1091
+  . "$_styleg1_root/.venv/bin/activate"
+fi
+if [ -f "$_styleg1_root/ros2_ws/install/local_setup.bash" ]; then
+  # shellcheck disable=SC1091
+  . "$_styleg1_root/ros2_ws/install/local_setup.bash"
+fi
+# The pure-Python packages are used from their sources, so edits need no rebuild.
+for _pkg in "$_styleg1_root"/ros2_ws/src/*/; do
+  if [ -f "$_pkg/setup.py" ]; then
+    case ":${PYTHONPATH:-}:" in *":${_pkg%/}:"*) ;; *) export PYTHONPATH="${_pkg%/}${PYTHONPATH:+:$PYTHONPATH}";; esac
+  fi
+done
+case ":${PYTHONPATH:-}:" in *":$_styleg1_root:"*) ;; *) export PYTHONPATH="$_styleg1_root:$PYTHONPATH";; esac
+unset _pkg _styleg1_root
