@@ -110,9 +110,11 @@ NATURAL_FREQ = 2.0 * math.pi * 10.0
 DAMPING_RATIO = 2.0
 
 _STIFF_KP_KD: dict[str, tuple[float, float]] = {
-    "hip_pitch": (200.0, 5.0), "hip_roll": (200.0, 5.0), "hip_yaw": (150.0, 4.0),
-    "knee": (250.0, 6.0), "ankle_pitch": (300.0, 6.0), "ankle_roll": (150.0, 4.0),
-    "waist_yaw": (200.0, 5.0), "waist_roll": (200.0, 5.0), "waist_pitch": (200.0, 5.0),
+    # legs and waist: kd doubled from the first choice after the standing trial showed a slow (0.5 Hz)
+    # whole-body sway decaying over ~10 s; with it the sway is gone in ~3 s (tilt range 5-10 s: 0.13 deg).
+    "hip_pitch": (200.0, 10.0), "hip_roll": (200.0, 10.0), "hip_yaw": (150.0, 8.0),
+    "knee": (250.0, 12.0), "ankle_pitch": (300.0, 12.0), "ankle_roll": (150.0, 8.0),
+    "waist_yaw": (200.0, 10.0), "waist_roll": (200.0, 10.0), "waist_pitch": (200.0, 10.0),
     "shoulder_pitch": (60.0, 2.0), "shoulder_roll": (60.0, 2.0), "shoulder_yaw": (40.0, 1.5),
     "elbow": (40.0, 1.5), "wrist_roll": (20.0, 0.8), "wrist_pitch": (20.0, 0.8), "wrist_yaw": (20.0, 0.8),
 }

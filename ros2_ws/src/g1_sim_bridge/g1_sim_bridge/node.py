@@ -87,6 +87,7 @@ class G1BridgeNode(Node):
         self._last_error_log = 0.0
         self.tick_stats = TickStats()
         self._stop = threading.Event()
+        self.crashed = False
         self._t_start_wall = time.monotonic()
         self._t_start_cpu = time.process_time()
         if args.mode == "lockstep":
@@ -166,8 +167,12 @@ class G1BridgeNode(Node):
                 self.publish_all()
 
     def _log_events(self) -> None:
+        log = self.get_logger()
         for ev in self.sim.drain_events():
-            (self.get_logger().warn if not ev.startswith("OK") else self.get_logger().info)(ev)
+            if ev.startswith("OK"):
+                log.info(ev)
+            else:
+                log.warning(ev)
 
     def publish_all(self) -> None:
         st = self.sim.state()
@@ -223,6 +228,14 @@ class G1BridgeNode(Node):
 
     # ------------------------------------------------------------------ realtime loop
     def _realtime_loop(self) -> None:
+        try:
+            self._paced_steps()
+        except Exception as e:  # noqa: BLE001 - the loop must not die silently
+            self.get_logger().fatal(f"physics loop crashed: {type(e).__name__}: {e}")
+            self.crashed = True
+            self._stop.set()
+
+    def _paced_steps(self) -> None:
         dt = self.sim.dt
         publish_every = max(1, round(self.args.control_period / dt))
         t0 = time.perf_counter()
@@ -287,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     node.start()
     print(f"{READY_LINE} g1_sim_bridge pid={os.getpid()}", flush=True)
     try:
-        while not stop.is_set() and rclpy.ok():
+        while not stop.is_set() and not node.crashed and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -300,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     node.destroy_node()
     if rclpy.ok():
         rclpy.shutdown()
-    return 0
+    return 1 if node.crashed else 0
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ class Recorder(Node):
         self.bag = BagWriter(out, flush_period=flush_period)
         self.topics = topics
         self.lock = threading.Lock()
+        self.received: set[str] = set()
         for name in topics:
             spec = TOPICS[name]
             self.bag.add_topic(name, spec.msgtype)
@@ -39,10 +40,12 @@ class Recorder(Node):
         def cb(data: bytes) -> None:
             with self.lock:
                 self.bag.write(topic, time.time_ns(), data)
+                self.received.add(topic)
         return cb
 
-    def unmatched(self, wanted: list[str]) -> list[str]:
-        return [t for t in wanted if self.count_publishers(t) == 0]
+    def waiting_for(self, wanted: list[str]) -> list[str]:
+        """Topics on which nothing has arrived yet (a matched publisher alone is not proof of delivery)."""
+        return [t for t in wanted if t not in self.received]
 
     def close(self) -> None:
         with self.lock:
@@ -54,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="bag folder to create")
     ap.add_argument("--topics", nargs="*", default=sorted(TOPICS), help="topics to record")
     ap.add_argument("--wait-publishers", nargs="*", default=[],
-                    help=f"print '{MATCHED_LINE}' once each of these topics has a publisher")
+                    help=f"print '{MATCHED_LINE}' once a message arrived on each of these topics")
     ap.add_argument("--flush-period", type=float, default=0.5)
     args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
     unknown = [t for t in args.topics + args.wait_publishers if t not in TOPICS]
@@ -73,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     while not stop.is_set() and rclpy.ok():
         ex.spin_once(timeout_sec=0.05)
         if waiting:
-            waiting = node.unmatched(waiting)
+            waiting = node.waiting_for(waiting)
             if not waiting:
                 print(MATCHED_LINE, flush=True)
     node.close()

@@ -32,6 +32,7 @@ class TrialResult:
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     bridge_stats: dict = field(default_factory=dict)
     message_counts: dict[str, int] = field(default_factory=dict)
+    analysis: dict = field(default_factory=dict)
 
 
 class ClockWatcher:
@@ -47,6 +48,7 @@ class ClockWatcher:
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("trial_monitor", context=self.ctx)
         self.sim_time = 0.0
+        self.received = 0
         self.node.create_subscription(Clock, "/clock", self._on_clock, TOPICS["/clock"].qos())
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
@@ -56,6 +58,13 @@ class ClockWatcher:
 
     def _on_clock(self, msg) -> None:
         self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
+        self.received += 1
+
+    def wait_first(self, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while self.received == 0 and time.monotonic() < end:
+            time.sleep(0.02)
+        return self.received > 0
 
     def _spin(self) -> None:
         while not self._stop.is_set():
@@ -78,40 +87,46 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
     topics = [*BRIDGE_TOPICS, "/g1/joint_targets"]
     t0 = time.monotonic()
     reason, success = "", False
-    watcher: ClockWatcher | None = None
     with Graph(out / "logs") as graph:
-        graph.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out / "bag",
-                                  "--topics", *topics, "--wait-publishers", *BRIDGE_TOPICS))
-        graph.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", mode, "--stats-out",
-                                  out / "bridge_stats.json", "--randomize-seed", randomize_seed))
-        if not graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30.0):
-            raise RuntimeError("recorder never saw the bridge's publishers (DDS discovery failed?)")
+        # The monitor subscribes before the bridge exists, and the commander starts only once both the
+        # recorder and the monitor have received the bridge's (re-announced) first state: a lockstep trial
+        # runs faster than DDS discovery, so nothing may start before everyone listens.
         watcher = ClockWatcher()
-        graph.start(python_module("pose_commander", "g1_sim_bridge.pose_commander", "--mode", mode,
-                                  "--max-sim-time", duration))
-        killed = False
-        while True:
-            dead = {n: c for n, c in graph.dead().items() if not (killed and n == "g1_sim_bridge")}
-            if dead:
-                reason = "node(s) died: " + ", ".join(f"{n} (exit code {c})" for n, c in dead.items())
-                break
-            if killed:
-                reason = f"g1_sim_bridge killed at sim time {watcher.sim_time:.2f} s (fault injection)"
-                break
-            if watcher.sim_time >= duration - 1e-6:
-                success, reason = True, "completed"
-                break
-            if kill_bridge_at is not None and watcher.sim_time >= kill_bridge_at:
-                graph.kill("g1_sim_bridge")
-                killed = True
-                continue
-            if time.monotonic() - t0 > wall_timeout:
-                reason = f"wall-clock timeout after {wall_timeout:.0f} s at sim time {watcher.sim_time:.2f} s"
-                break
-            time.sleep(0.02)
-        sim_time = watcher.sim_time
-        time.sleep(0.3)  # let the recorder drain what is in flight
-        watcher.close()
+        try:
+            graph.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out / "bag",
+                                      "--topics", *topics, "--wait-publishers", *BRIDGE_TOPICS))
+            graph.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", mode, "--stats-out",
+                                      out / "bridge_stats.json", "--randomize-seed", randomize_seed))
+            if not graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30.0):
+                raise RuntimeError("recorder received nothing from the bridge (DDS discovery failed?)")
+            if not watcher.wait_first(30.0):
+                raise RuntimeError("trial monitor received no /clock from the bridge (DDS discovery failed?)")
+            graph.start(python_module("pose_commander", "g1_sim_bridge.pose_commander", "--mode", mode,
+                                      "--max-sim-time", duration))
+            killed = False
+            while True:
+                dead = {n: c for n, c in graph.dead().items() if not (killed and n == "g1_sim_bridge")}
+                if dead:
+                    reason = "node(s) died: " + ", ".join(f"{n} (exit code {c})" for n, c in dead.items())
+                    break
+                if killed:
+                    reason = f"g1_sim_bridge killed at sim time {watcher.sim_time:.2f} s (fault injection)"
+                    break
+                if watcher.sim_time >= duration - 1e-6:
+                    success, reason = True, "completed"
+                    break
+                if kill_bridge_at is not None and watcher.sim_time >= kill_bridge_at:
+                    graph.kill("g1_sim_bridge")
+                    killed = True
+                    continue
+                if time.monotonic() - t0 > wall_timeout:
+                    reason = f"wall-clock timeout after {wall_timeout:.0f} s at sim time {watcher.sim_time:.2f} s"
+                    break
+                time.sleep(0.02)
+            sim_time = watcher.sim_time
+            time.sleep(0.3)  # let the recorder drain what is in flight
+        finally:
+            watcher.close()
         codes = graph.stop(order=["pose_commander", "g1_sim_bridge", "trial_recorder"])
     stats_path = out / "bridge_stats.json"
     result = TrialResult(success, reason, sim_time, time.monotonic() - t0, str(out), codes,
@@ -119,6 +134,11 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
     from styleg1_bringup.bag import read_bag
 
     result.message_counts = {t: len(d) for t, d in read_bag(out / "bag").items()}
+    if result.message_counts.get("/g1/ground_truth"):
+        from styleg1_bringup.analysis import plot_trial, summarize
+
+        result.analysis = summarize(out / "bag")
+        plot_trial(out / "bag", out / "trial.png")
     (out / "summary.json").write_text(json.dumps(asdict(result), indent=2))
     return result
 

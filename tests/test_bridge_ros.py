@@ -1,0 +1,194 @@
+"""The bridge over real DDS between separate processes: standing trials, bad input, killed nodes, bags."""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from g1_robot import DEFAULT_ROOT_HEIGHT, JOINT_NAMES, NUM_JOINTS
+from styleg1_bringup.bag import read_bag
+from styleg1_bringup.graph import Graph, python_module
+from styleg1_bringup.interfaces import BRIDGE_TOPICS, TOPICS
+from styleg1_bringup.recorder import MATCHED_LINE
+from styleg1_bringup.trial import run_stand_trial
+
+pytestmark = pytest.mark.ros
+
+
+def unique_stamps(data) -> np.ndarray:
+    return np.unique(np.round(data.stamp, 6))
+
+
+def test_lockstep_stand_trial_10s(tmp_path):
+    res = run_stand_trial(tmp_path / "run", mode="lockstep", duration=10.0)
+    assert res.success, res.reason
+    assert all(code == 0 for code in res.exit_codes.values()), res.exit_codes
+    bag = read_bag(tmp_path / "run" / "bag")
+    # every bridge topic: one message per 20 ms control period of simulated time, 0 .. 10 s
+    for topic in BRIDGE_TOPICS:
+        stamps = unique_stamps(bag[topic])
+        assert stamps[0] == 0.0 and stamps[-1] == pytest.approx(10.0), topic
+        assert np.allclose(np.diff(stamps), 0.02, atol=1e-6), topic
+        assert stamps.size == 501, topic
+    assert len(bag["/g1/joint_targets"]) == 500
+    state = bag["/g1/state"]
+    assert (state["status"] == 0).all(), set(state["status_text"])
+    assert state["joint_positions"].shape[1] == NUM_JOINTS
+    z = bag["/g1/ground_truth"]["pose.pose.position.z"]
+    assert np.abs(z - DEFAULT_ROOT_HEIGHT).max() < 0.05
+    assert np.abs(z - z[0]).max() < 0.05
+    contacts = bag["/g1/contacts"]
+    assert contacts["left"].all() and contacts["right"].all()
+    assert bag["/g1/imu"]["linear_acceleration.z"].mean() == pytest.approx(9.81, abs=0.3)
+    print(f"\nlockstep: 10 s simulated in {res.bridge_stats['wall_s']:.2f} s wall "
+          f"(bridge CPU share {res.bridge_stats['cpu_share']:.2f}); base z {z.min():.3f}..{z.max():.3f} m")
+
+
+def test_realtime_stand_trial_5s(tmp_path):
+    res = run_stand_trial(tmp_path / "run", mode="realtime", duration=5.0)
+    assert res.success, res.reason
+    bag = read_bag(tmp_path / "run" / "bag")
+    state = bag["/g1/state"]
+    stamps = state.stamp
+    # 50 Hz in simulated time, and simulated time paced to the wall clock
+    assert np.allclose(np.diff(stamps), 0.02, atol=1e-6)
+    wall = (state.t_ns - state.t_ns[0]) * 1e-9
+    slope = np.polyfit(wall, stamps - stamps[0], 1)[0]
+    assert slope == pytest.approx(1.0, abs=0.05)
+    # before the commander's first target the bridge holds its initial pose (and says so); after it, OK
+    # (the commander is stopped first at the end, so the bridge holds again after 5 s)
+    commanded = (state["last_target_sequence"] > 0) & (stamps <= 5.0)
+    assert commanded.mean() > 0.5
+    assert set(state["status"][~commanded].tolist()) <= {0, 1}
+    assert (state["status"][commanded] == 0).all(), set(state["status_text"])
+    z = bag["/g1/ground_truth"]["pose.pose.position.z"]
+    assert np.abs(z - DEFAULT_ROOT_HEIGHT).max() < 0.05
+    ticks = res.bridge_stats["ticks"]
+    assert ticks["ticks"] >= 4500
+    print(f"\nrealtime: sim/wall slope {slope:.4f}, tick lateness p50 {ticks['p50_ms']:.3f} ms, p99 "
+          f"{ticks['p99_ms']:.3f} ms, missed {ticks['missed']}/{ticks['ticks']}, cpu {res.bridge_stats['cpu_share']:.2f}")
+
+
+def test_killing_the_bridge_mid_trial_leaves_a_readable_bag(tmp_path):
+    res = run_stand_trial(tmp_path / "run", mode="lockstep", duration=10.0, kill_bridge_at=3.0)
+    assert not res.success
+    assert "killed" in res.reason
+    assert res.exit_codes["g1_sim_bridge"] == -signal.SIGKILL
+    assert res.exit_codes["trial_recorder"] == 0
+    bag = read_bag(tmp_path / "run" / "bag")
+    stamps = unique_stamps(bag["/g1/state"])
+    assert 3.0 <= stamps[-1] < 10.0
+    assert np.allclose(np.diff(stamps), 0.02, atol=1e-6)
+
+
+def test_a_killed_recorder_leaves_a_bag_that_repairs(tmp_path):
+    out = tmp_path / "bag"
+    with Graph(tmp_path / "logs") as g:
+        g.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out, "--topics", *BRIDGE_TOPICS,
+                              "--wait-publishers", *BRIDGE_TOPICS))
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "realtime"))
+        assert g.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30)
+        time.sleep(2.5)
+        g.kill("trial_recorder")
+    assert not (out / "metadata.yaml").exists()
+    bag = read_bag(out)  # repairs
+    assert (out / "metadata.yaml").exists()
+    n = len(bag["/g1/state"])
+    assert n >= 25, n  # at least ~0.5 s of 50 Hz state was committed before the kill
+    assert np.allclose(np.diff(bag["/g1/state"].stamp), 0.02, atol=1e-6)
+
+
+@pytest.fixture()
+def bridge_graph(tmp_path):
+    with Graph(tmp_path / "logs") as g:
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
+        yield g
+
+
+class Client:
+    """A test-side ROS node in its own context."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("test_client", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.states = []
+
+    def spin_until(self, pred, timeout=10.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.05)
+            if pred():
+                return True
+        return False
+
+    def call(self, srv_type, name, req, timeout=10.0):
+        cli = self.node.create_client(srv_type, name)
+        assert cli.wait_for_service(timeout_sec=timeout), f"{name} not available"
+        fut = cli.call_async(req)
+        assert self.spin_until(fut.done, timeout), f"{name} did not answer"
+        return fut.result()
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.ctx)
+
+
+def test_bad_input_is_refused_and_the_bridge_keeps_serving(bridge_graph):
+    from geometry_msgs.msg import Vector3
+    from style_msgs.msg import JointTargets, RobotState
+    from style_msgs.srv import Perturb, ResetSim
+
+    c = Client()
+    try:
+        c.node.create_subscription(RobotState, "/g1/state", c.states.append, TOPICS["/g1/state"].qos())
+        pub = c.node.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
+        assert c.spin_until(lambda: len(c.states) > 0 and pub.get_subscription_count() > 0, 20)
+
+        bad = [
+            JointTargets(sequence=1, positions=[0.0] * 12),
+            JointTargets(sequence=2, positions=[float("nan")] * NUM_JOINTS),
+            JointTargets(sequence=3, joint_names=["left_tail_joint"], positions=[0.1]),
+        ]
+        for m in bad:
+            pub.publish(m)
+        log = bridge_graph.nodes["g1_sim_bridge"]
+        for seq, text in ((1, "12 entries, expected 29"), (2, "NaN"), (3, "unknown G1 joint names")):
+            assert log.wait_for(f"[ERROR]", 10)
+            assert c.spin_until(lambda: any(f"seq {seq}" in l and text in l for l in log.lines), 10), log.tail()
+
+        req = ResetSim.Request(mode=ResetSim.Request.MODE_POSE)
+        req.root_pose.position.z = 0.8
+        req.root_pose.orientation.w = 1.0
+        req.joint_positions = [3.5] * NUM_JOINTS
+        res = c.call(ResetSim, "/g1/reset", req)
+        assert not res.success and "outside its limits" in res.message
+        req.joint_positions = [0.0] * NUM_JOINTS
+        req.root_pose.position.z = float("nan")
+        res = c.call(ResetSim, "/g1/reset", req)
+        assert not res.success and "NaN" in res.message
+        req = ResetSim.Request(mode=ResetSim.Request.MODE_REFERENCE_FRAME, frame=5)
+        res = c.call(ResetSim, "/g1/reset", req)
+        assert not res.success and "no frames" in res.message
+        res = c.call(Perturb, "/g1/perturb", Perturb.Request(body="tail", force=Vector3(x=1.0), duration_s=0.1))
+        assert not res.success and "unknown body" in res.message
+
+        # still alive and serving: a valid command advances the simulation by one period
+        assert log.alive
+        steps_before = max(s.sim_step for s in c.states)
+        pub.publish(JointTargets(sequence=10, joint_names=list(JOINT_NAMES), positions=[0.0] * NUM_JOINTS))
+        assert c.spin_until(lambda: any(s.last_target_sequence == 10 for s in c.states), 10)
+        assert max(s.sim_step for s in c.states) == steps_before + 20
+        res = c.call(ResetSim, "/g1/reset", ResetSim.Request(mode=ResetSim.Request.MODE_DEFAULT, randomize=True, seed=3))
+        assert res.success, res.message
+    finally:
+        c.close()
