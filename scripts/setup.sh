@@ -22,6 +22,18 @@ if [ ! -x .venv/bin/python ]; then
 fi
 VPY="$ROOT/.venv/bin/python"
 
+# 1b. Debian packages some capabilities need (e.g. OSMesa for offscreen MuJoCo rendering, ffmpeg)
+if [ -f requirements/apt.txt ]; then
+  mapfile -t apt_pkgs < <(grep -Ev '^\s*(#|$)' requirements/apt.txt)
+  missing=()
+  for p in "${apt_pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+  if [ "${#missing[@]}" -gt 0 ]; then
+    log "installing Debian packages: ${missing[*]}"
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  fi
+fi
+
 # 2. dependencies
 dep_hash="$( (cat requirements/requirements.txt requirements/constraints.txt; echo "$TORCH_SPEC") | sha256sum | cut -c1-16)"
 if ! fresh deps "$dep_hash"; then

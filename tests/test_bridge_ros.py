@@ -58,14 +58,20 @@ def test_realtime_stand_trial_5s(tmp_path):
     wall = (state.t_ns - state.t_ns[0]) * 1e-9
     slope = np.polyfit(wall, stamps - stamps[0], 1)[0]
     assert slope == pytest.approx(1.0, abs=0.05)
-    # before the commander's first target the bridge holds its initial pose (and says so); after it, OK
-    # (the commander is stopped first at the end, so the bridge holds again after 5 s)
-    commanded = (state["last_target_sequence"] > 0) & (stamps <= 5.0)
-    assert commanded.mean() > 0.5
-    assert set(state["status"][~commanded].tolist()) <= {0, 1}
-    assert (state["status"][commanded] == 0).all(), set(state["status_text"])
+    # Before the commander's first target the bridge holds its initial pose (and says so); from shortly
+    # after the commander started until the trial's end every state answers a target and is OK. The
+    # commander is stopped first at the end, so the bridge holds again afterwards.
+    start, end = res.command_start_sim_s, res.command_start_sim_s + 5.0
+    assert set(state["status"].tolist()) <= {0, 1}, set(state["status_text"])
+    window = (stamps >= start + 0.5) & (stamps <= end)
+    assert window.sum() >= 0.9 * 4.5 * 50
+    assert (state["last_target_sequence"][window] > 0).all()
+    assert (state["status"][window] == 0).all(), set(state["status_text"])
     z = bag["/g1/ground_truth"]["pose.pose.position.z"]
     assert np.abs(z - DEFAULT_ROOT_HEIGHT).max() < 0.05
+    assert end - 0.1 <= stamps[-1]
+    n_targets = len(bag["/g1/joint_targets"])
+    assert n_targets >= 0.9 * 5.0 * 50, n_targets  # ~50 Hz commands for 5 s
     ticks = res.bridge_stats["ticks"]
     assert ticks["ticks"] >= 4500
     print(f"\nrealtime: sim/wall slope {slope:.4f}, tick lateness p50 {ticks['p50_ms']:.3f} ms, p99 "

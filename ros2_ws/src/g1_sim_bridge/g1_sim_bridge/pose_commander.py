@@ -32,9 +32,15 @@ class PoseCommander(Node):
         if args.mode == "lockstep":
             self.create_subscription(RobotState, "/g1/state", self.on_state, TOPICS["/g1/state"].qos())
         else:
-            self.create_timer(args.period, self.send)
+            self.create_timer(args.period, lambda: self.listeners_ready() and self.send())
+
+    def listeners_ready(self) -> bool:
+        """Send nothing until the bridge and every other listener (e.g. a recorder) have matched."""
+        return self.pub.get_subscription_count() >= self.args.wait_subscribers
 
     def on_state(self, msg: RobotState) -> None:
+        if not self.listeners_ready():
+            return  # the bridge re-announces its state until the first command, so nothing is lost
         if msg.sim_step == self.last_step:
             return  # a re-announced state: answered already
         self.last_step = msg.sim_step
@@ -58,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="pose_commander", description=__doc__.splitlines()[0])
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--period", type=float, default=0.02)
+    ap.add_argument("--wait-subscribers", type=int, default=1,
+                    help="start commanding once /g1/joint_targets has this many subscribers")
     ap.add_argument("--max-sim-time", type=float, default=0.0, help="lockstep: stop commanding at this sim time (s)")
     args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
     rclpy.init()

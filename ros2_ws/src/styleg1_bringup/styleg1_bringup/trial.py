@@ -33,6 +33,7 @@ class TrialResult:
     bridge_stats: dict = field(default_factory=dict)
     message_counts: dict[str, int] = field(default_factory=dict)
     analysis: dict = field(default_factory=dict)
+    command_start_sim_s: float = 0.0  # realtime: the sim runs (holding) before the commander starts
 
 
 class ClockWatcher:
@@ -42,6 +43,7 @@ class ClockWatcher:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
+        from style_msgs.msg import RobotState
 
         self._rclpy = rclpy
         self.ctx = rclpy.Context()
@@ -49,7 +51,9 @@ class ClockWatcher:
         self.node = rclpy.create_node("trial_monitor", context=self.ctx)
         self.sim_time = 0.0
         self.received = 0
+        self.first_commanded: float | None = None  # sim time of the first state that answers a command
         self.node.create_subscription(Clock, "/clock", self._on_clock, TOPICS["/clock"].qos())
+        self.node.create_subscription(RobotState, "/g1/state", self._on_state, TOPICS["/g1/state"].qos())
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self._stop = threading.Event()
@@ -59,6 +63,16 @@ class ClockWatcher:
     def _on_clock(self, msg) -> None:
         self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
         self.received += 1
+
+    def _on_state(self, msg) -> None:
+        if self.first_commanded is None and msg.last_target_sequence > 0:
+            self.first_commanded = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+    def wait_commanded(self, timeout: float) -> float | None:
+        end = time.monotonic() + timeout
+        while self.first_commanded is None and time.monotonic() < end:
+            time.sleep(0.01)
+        return self.first_commanded
 
     def wait_first(self, timeout: float) -> bool:
         end = time.monotonic() + timeout
@@ -102,7 +116,16 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
             if not watcher.wait_first(30.0):
                 raise RuntimeError("trial monitor received no /clock from the bridge (DDS discovery failed?)")
             graph.start(python_module("pose_commander", "g1_sim_bridge.pose_commander", "--mode", mode,
-                                      "--max-sim-time", duration))
+                                      "--max-sim-time", duration,
+                                      "--wait-subscribers", 2))  # the bridge and the recorder
+            # lockstep time stands still until the first command; realtime time runs from the bridge's start
+            t_cmd = 0.0
+            if mode == "realtime":
+                first = watcher.wait_commanded(30.0)
+                if first is None:
+                    raise RuntimeError("the bridge never applied a command from the pose commander")
+                t_cmd = first
+            end_time = t_cmd + duration
             killed = False
             while True:
                 dead = {n: c for n, c in graph.dead().items() if not (killed and n == "g1_sim_bridge")}
@@ -112,10 +135,10 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
                 if killed:
                     reason = f"g1_sim_bridge killed at sim time {watcher.sim_time:.2f} s (fault injection)"
                     break
-                if watcher.sim_time >= duration - 1e-6:
+                if watcher.sim_time >= end_time - 1e-6:
                     success, reason = True, "completed"
                     break
-                if kill_bridge_at is not None and watcher.sim_time >= kill_bridge_at:
+                if kill_bridge_at is not None and watcher.sim_time >= t_cmd + kill_bridge_at:
                     graph.kill("g1_sim_bridge")
                     killed = True
                     continue
@@ -130,7 +153,8 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
         codes = graph.stop(order=["pose_commander", "g1_sim_bridge", "trial_recorder"])
     stats_path = out / "bridge_stats.json"
     result = TrialResult(success, reason, sim_time, time.monotonic() - t0, str(out), codes,
-                         json.loads(stats_path.read_text()) if stats_path.is_file() else {})
+                         json.loads(stats_path.read_text()) if stats_path.is_file() else {},
+                         command_start_sim_s=t_cmd)
     from styleg1_bringup.bag import read_bag
 
     result.message_counts = {t: len(d) for t, d in read_bag(out / "bag").items()}
