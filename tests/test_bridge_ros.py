@@ -42,7 +42,9 @@ def test_lockstep_stand_trial_10s(tmp_path):
     assert np.abs(z - z[0]).max() < 0.05
     contacts = bag["/g1/contacts"]
     assert contacts["left"].all() and contacts["right"].all()
-    assert bag["/g1/imu"]["linear_acceleration.z"].mean() == pytest.approx(9.81, abs=0.3)
+    imu = bag["/g1/imu"]
+    settled = imu.stamp > 0.5  # (the state at t=0 is re-announced until the commander starts)
+    assert imu["linear_acceleration.z"][settled].mean() == pytest.approx(9.81, abs=0.1)
     print(f"\nlockstep: 10 s simulated in {res.bridge_stats['wall_s']:.2f} s wall "
           f"(bridge CPU share {res.bridge_stats['cpu_share']:.2f}); base z {z.min():.3f}..{z.max():.3f} m")
 
