@@ -5,7 +5,7 @@ import importlib
 import sys
 import traceback
 
-MODULES = ["benchmarks.bench_sim", "benchmarks.bench_bridge"]
+MODULES = ["benchmarks.bench_sim", "benchmarks.bench_bridge", "benchmarks.bench_motion"]
 
 
 def main() -> int:
