@@ -1,0 +1,15 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>tracker_node</name>
+  <version>0.1.0</version>
+  <description>StyleG1 tracker: reference-preview whole-body policy (observation, network, checkpoint contract) and the 50 Hz tracking node.</description>
+  <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>style_msgs</exec_depend>
+  <exec_depend>g1_robot</exec_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,112 @@
+"""Tracker core: reference sampling and preview, observation layout, checkpoint contract, env and PPO."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from g1_robot import NUM_JOINTS
+from training.tracker.env import REWARD_TERMS, EnvConfig, TrackingEnv
+from training.tracker.synthetic import synthetic_reference
+from training.tracker.train import train
+from tracker_node.policy import (
+    ContractError, PolicyConfig, ProprioHistory, TrackerPolicy, assemble, gravity_in_base, load_policy, save_policy,
+)
+from tracker_node.reference import PREVIEW_FEATURES, ReferenceArrays, ReferenceBank
+
+
+@pytest.fixture(scope="module")
+def ref() -> ReferenceArrays:
+    return synthetic_reference(3.0)
+
+
+def test_reference_interpolation_and_preview(ref):
+    bank = ReferenceBank([ref, synthetic_reference(2.0, amplitude=0.1)])
+    idx = np.array([0, 0, 1])
+    t = np.array([0.0, 1.0 / 30 * 2.5, 10.0])  # a frame, between frames, past the end
+    q = bank.sample("q", idx, t)
+    assert np.allclose(q[0], ref.joint_positions[0])
+    assert np.allclose(q[1], 0.5 * (ref.joint_positions[2] + ref.joint_positions[3]))
+    assert np.allclose(q[2], bank.refs[1].joint_positions[-1])  # holds the last pose
+    assert np.allclose(bank.sample("dq", idx, t)[2], 0.0)        # and stands still
+    pv = bank.preview(idx, t)
+    assert pv.shape == (3, 10, PREVIEW_FEATURES)
+    assert np.allclose(pv[0, -1, 7:], bank.sample("q", np.array([0]), np.array([1.0]))[0])
+    assert np.allclose(pv[0, :, 0], bank.sample("root_pos", np.zeros(10, int), np.linspace(0.1, 1.0, 10))[:, 2])
+
+
+def test_bad_references_are_refused(ref):
+    d = {k: getattr(ref, k) for k in ("fps", "root_position", "root_orientation", "joint_positions", "joint_velocities",
+                                      "root_linear_velocity_b", "root_angular_velocity_b", "foot_contacts",
+                                      "end_effector_positions")}
+    bad = dict(d, joint_positions=d["joint_positions"].copy())
+    bad["joint_positions"][3, 4] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        ReferenceArrays.from_object(bad)
+    with pytest.raises(ValueError, match="frames"):
+        ReferenceArrays.from_object(dict(d, root_position=d["root_position"][:5]))
+    with pytest.raises(ValueError, match="share one frame rate"):
+        ReferenceBank([ref, synthetic_reference(1.0, fps=20.0)])
+
+
+def test_gravity_in_base_frame():
+    up = np.array([[1.0, 0, 0, 0]])
+    assert np.allclose(gravity_in_base(up), [[0, 0, -1]])
+    # pitched forward 90 deg about y: gravity points along the body's +x
+    q = np.array([[np.cos(np.pi / 4), 0, np.sin(np.pi / 4), 0]])
+    assert np.allclose(gravity_in_base(q), [[1, 0, 0]], atol=1e-9)
+
+
+def test_policy_layout_and_contract(tmp_path, ref):
+    cfg = PolicyConfig()
+    pol = TrackerPolicy(cfg)
+    hist = ProprioHistory(4, cfg.history)
+    obs = assemble(hist, ReferenceBank([ref]).preview(np.zeros(4, int), np.zeros(4)), cfg)
+    assert obs.shape == (4, cfg.obs_dim)
+    assert pol.act(obs).shape == (4, NUM_JOINTS)
+    path = tmp_path / "policy.pt"
+    save_policy(path, pol)
+    loaded, contract = load_policy(path)
+    assert np.allclose(loaded.act(obs), pol.act(obs))
+    assert contract.action_scale == cfg.action_scale
+    blob = torch.load(path, weights_only=True)
+    blob["contract"]["joint_names"] = list(reversed(blob["contract"]["joint_names"]))
+    torch.save(blob, tmp_path / "swapped.pt")
+    with pytest.raises(ContractError, match="joint order"):
+        load_policy(tmp_path / "swapped.pt")
+    blob["contract"]["joint_names"] = list(reversed(blob["contract"]["joint_names"]))
+    blob["contract"]["kp"] = [k * 2 for k in blob["contract"]["kp"]]
+    torch.save(blob, tmp_path / "gains.pt")
+    with pytest.raises(ContractError, match="gains"):
+        load_policy(tmp_path / "gains.pt")
+
+
+def test_env_rewards_follow_the_paper_table(ref):
+    assert abs(sum(w for w, _ in REWARD_TERMS.values()) - 1.0) < 1e-9
+    env = TrackingEnv(ReferenceBank([ref]), EnvConfig(num_envs=8, randomize=False, push_velocity=0.0))
+    obs, rew, done, trunc, info = env.step(np.zeros((8, NUM_JOINTS)))
+    assert obs.shape == (8, env.pcfg.obs_dim) and np.isfinite(obs).all()
+    assert ((rew > 0) & (rew <= 1.0)).all()
+    # with zero residual the PD tracks the reference closely: the tracking kernels are near 1
+    for _ in range(20):
+        obs, rew, done, trunc, info = env.step(np.zeros((8, NUM_JOINTS)))
+    assert info["terms"]["joint_pos"] > 0.8 and info["terms"]["alive"] == 1.0
+    # a large wrong action is punished
+    _, rew_bad, _, _, info_bad = env.step(np.full((8, NUM_JOINTS), 3.0))
+    assert rew_bad.mean() < rew.mean()
+
+
+def test_training_runs_resumes_and_writes_curves(tmp_path, ref):
+    out = tmp_path / "run"
+    train([ref], out, iters=2, num_envs=16, save_every=1, log=lambda *_: None)
+    rows = (out / "curves.csv").read_text().strip().splitlines()
+    assert len(rows) == 3
+    last = train([ref], out, iters=1, num_envs=16, save_every=1, log=lambda *_: None)
+    assert last["iteration"] == 3
+    assert len((out / "curves.csv").read_text().strip().splitlines()) == 4
+    assert (out / "curves.png").is_file()
+    policy, contract = load_policy(out / "policy.pt")
+    assert contract.extra["iteration"] == 3
+    assert json.loads((out / "config.json").read_text())["references"] == [ref.name]

@@ -1,0 +1,1 @@
+"""Tracker training: vectorised environment on the bridge core, PPO, cluster-and-distill."""

@@ -1,0 +1,174 @@
+"""Train a G1 tracking expert (or a generalist on all references) with PPO; resumable.
+
+    python -m training.tracker.train --refs .cache/references --out runs/tracker/straight --iters 2000
+
+Every `--save-every` iterations the run folder gets `checkpoint.pt` (policy, optimiser, normaliser,
+sampler state, iteration) and `policy.pt` (the deployable policy with its contract); `curves.csv` grows
+one row per iteration and `curves.png` is redrawn. Re-running the same command resumes from
+`checkpoint.pt`, so training accumulates across sessions.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from training.tracker.env import EnvConfig, TrackingEnv
+from training.tracker.ppo import PPO, PPOConfig
+from tracker_node.policy import PolicyConfig, TrackerPolicy, save_policy
+from tracker_node.reference import ReferenceArrays, ReferenceBank
+
+
+def load_references(paths: list[Path], names: list[str] | None = None, skip_infeasible: bool = True
+                    ) -> tuple[list[ReferenceArrays], list[str]]:
+    files: list[Path] = []
+    for p in paths:
+        files += sorted(Path(p).rglob("*.npz")) if Path(p).is_dir() else [Path(p)]
+    refs, skipped = [], []
+    for f in files:
+        if names and not any(n in f.stem for n in names):
+            continue
+        ok, reasons = ReferenceArrays.feasible(f)
+        if skip_infeasible and not ok:
+            skipped.append(f"{f.stem}: {'; '.join(reasons)}")
+            continue
+        refs.append(ReferenceArrays.load(f))
+    return refs, skipped
+
+
+def device_default() -> str:
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def plot_curves(csv_path: Path, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(open(csv_path)))
+    if not rows:
+        return
+    x = [float(r["samples"]) / 1e6 for r in rows]
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.5))
+    ax[0].plot(x, [float(r["reward"]) for r in rows])
+    ax[0].set_title("mean step reward")
+    ax[1].plot(x, [float(r["episode_len"]) for r in rows])
+    ax[1].set_title("episode length [steps]")
+    for k in ("r_joint_pos", "r_root_pose", "r_end_effector", "r_root_vel"):
+        ax[2].plot(x, [float(r[k]) for r in rows], label=k[2:])
+    ax[2].legend(fontsize=7)
+    ax[2].set_title("reward terms (exp kernels)")
+    for a in ax:
+        a.set_xlabel("samples [M]")
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+
+
+def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
+          seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
+          ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
+          log=print) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    device = device or device_default()
+    torch.manual_seed(seed)
+    torch.set_num_threads(1)
+    bank = ReferenceBank(refs)
+    env_cfg = replace(EnvConfig(num_envs=num_envs, nthread=nthread, seed=seed, policy=policy_cfg), **(env_overrides or {}))
+    env = TrackingEnv(bank, env_cfg)
+    policy = TrackerPolicy(policy_cfg)
+    ppo = PPO(policy, ppo_cfg, device=device)
+    start_iter, samples = 0, 0
+    ck_path = out / "checkpoint.pt"
+    if ck_path.is_file():
+        ck = torch.load(ck_path, map_location=device, weights_only=True)
+        policy.load_state_dict(ck["policy"])
+        ppo.opt.load_state_dict(ck["optimizer"])
+        ppo.lr = float(ck["lr"])
+        start_iter, samples = int(ck["iteration"]), int(ck["samples"])
+        for i, fc in enumerate(ck.get("fail_counts", [])):
+            if i < len(env.fail_counts) and len(fc) == len(env.fail_counts[i]):
+                env.fail_counts[i] = np.asarray(fc, dtype=np.float64)
+        log(f"[tracker] resumed from {ck_path} at iteration {start_iter} ({samples / 1e6:.2f} M samples)")
+    (out / "config.json").write_text(json.dumps({
+        "references": bank.names, "num_envs": num_envs, "seed": seed, "policy": asdict(policy_cfg),
+        "ppo": asdict(ppo_cfg), "env": {k: v for k, v in asdict(env_cfg).items() if k != "policy"}}, indent=2,
+        default=str))
+    csv_path = out / "curves.csv"
+    writer = None
+    obs = env.observe()
+    t_start = time.monotonic()
+    last = {}
+    for it in range(start_iter, start_iter + iters):
+        t0 = time.monotonic()
+        batch, obs, stats = ppo.collect(env, obs)
+        t1 = time.monotonic()
+        upd = ppo.update(batch)
+        t2 = time.monotonic()
+        n = batch["obs"].shape[0]
+        samples += n
+        row = {"iteration": it + 1, "samples": samples, "collect_steps_per_s": n / (t1 - t0),
+               "update_s": t2 - t1, **stats, **upd}
+        if writer is None:
+            new = not csv_path.is_file()
+            fh = open(csv_path, "a", newline="")
+            writer = csv.DictWriter(fh, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+        writer.writerow(row)
+        fh.flush()
+        last = row
+        log(f"[tracker] it {it + 1}/{start_iter + iters} samples {samples / 1e6:.2f}M reward {stats['reward']:.3f} "
+            f"ep_len {stats['episode_len']:.0f} term {stats['terminated']} sps {row['collect_steps_per_s']:.0f} "
+            f"kl {upd['kl']:.4f} lr {upd['lr']:.1e} std {upd['action_std']:.2f}")
+        if (it + 1) % save_every == 0 or it + 1 == start_iter + iters:
+            torch.save({"policy": policy.state_dict(), "optimizer": ppo.opt.state_dict(), "lr": ppo.lr,
+                        "iteration": it + 1, "samples": samples,
+                        "fail_counts": [fc.tolist() for fc in env.fail_counts]}, ck_path)
+            save_policy(out / "policy.pt", policy, extra={"iteration": it + 1, "samples": samples,
+                                                          "references": bank.names})
+            plot_curves(csv_path, out / "curves.png")
+    if writer is not None:
+        fh.close()
+    last["wall_s"] = time.monotonic() - t_start
+    return last
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="training.tracker.train", description=__doc__.splitlines()[0])
+    ap.add_argument("--refs", type=Path, nargs="+", required=True, help="reference .npz files or folders")
+    ap.add_argument("--names", nargs="*", default=None, help="only references whose file name contains one of these")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--iters", type=int, default=100)
+    ap.add_argument("--num-envs", type=int, default=256)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--save-every", type=int, default=10)
+    ap.add_argument("--no-preview", action="store_true", help="ablation: current reference frame only")
+    ap.add_argument("--device", default=None)
+    args = ap.parse_args(argv)
+    refs, skipped = load_references(args.refs, args.names)
+    for s in skipped:
+        print(f"[tracker] skipping infeasible reference {s}")
+    if not refs:
+        print("[tracker] no references found", file=sys.stderr)
+        return 2
+    print(f"[tracker] {len(refs)} references, {sum(r.duration for r in refs):.0f} s in total")
+    last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
+                 PolicyConfig(use_preview=not args.no_preview), device=args.device)
+    print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
