@@ -1,8 +1,10 @@
-"""A physically valid reference made by the simulator itself, for tests and smoke runs.
+"""A reference made by the simulator itself, for tests and smoke runs.
 
-The G1 is driven under stiff PD through a slow squat and arm swing while standing; the recorded states are
-a reference the robot can certainly execute, so the training and tracking code can be exercised without
-retargeted data.
+The G1 is driven under stiff PD through a slow squat and arm swing while standing. Root, end-effector and
+contact channels are the recorded states; the joint channel is the commanded PD targets (the measured
+joints sag under gravity, and replaying a sagged pose as targets sags further until the robot falls).
+PD playback of this reference therefore reproduces the recorded motion, so the training and tracking
+code can be exercised end to end without retargeted data.
 """
 from __future__ import annotations
 
@@ -37,7 +39,7 @@ def synthetic_reference(seconds: float = 4.0, fps: float = 30.0, amplitude: floa
         rot = d.xmat[sim.idx.root_body].reshape(3, 3)
         rec["pos"].append(d.qpos[0:3].copy())
         rec["quat"].append(d.qpos[[4, 5, 6, 3]].copy())  # x y z w
-        rec["q"].append(d.qpos[sim.idx.qpos_adr].copy())
+        rec["q"].append(q.copy())
         rec["dq"].append(d.qvel[sim.idx.dof_adr].copy())
         rec["v"].append(rot.T @ d.qvel[0:3])
         rec["w"].append(d.qvel[3:6].copy())

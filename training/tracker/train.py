@@ -27,14 +27,31 @@ from tracker_node.policy import PolicyConfig, TrackerPolicy, save_policy
 from tracker_node.reference import ReferenceArrays, ReferenceBank
 
 
-def load_references(paths: list[Path], names: list[str] | None = None, skip_infeasible: bool = True
+def clip_content(stem: str) -> str:
+    """Content label from a Bandai-Namco file stem: dataset-{1|2}_{content}_{style}_{take}."""
+    parts = stem.split("_")
+    return parts[1] if len(parts) >= 4 else ""
+
+
+def load_references(paths: list[Path], names: list[str] | None = None, skip_infeasible: bool = True,
+                    split: str | None = None, contents: list[str] | None = None
                     ) -> tuple[list[ReferenceArrays], list[str]]:
+    """References from .npz files/folders, optionally restricted to a split (`split.json:train`) and to
+    content labels; infeasible ones (the retargeter's verdict) are skipped and reported."""
     files: list[Path] = []
     for p in paths:
         files += sorted(Path(p).rglob("*.npz")) if Path(p).is_dir() else [Path(p)]
+    allowed = None
+    if split:
+        split_path, _, split_name = split.rpartition(":")
+        allowed = set(json.loads(Path(split_path).read_text())["splits"][split_name])
     refs, skipped = [], []
     for f in files:
         if names and not any(n in f.stem for n in names):
+            continue
+        if allowed is not None and f.stem not in allowed:
+            continue
+        if contents and clip_content(f.stem) not in contents:
             continue
         ok, reasons = ReferenceArrays.feasible(f)
         if skip_infeasible and not ok:
@@ -148,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="training.tracker.train", description=__doc__.splitlines()[0])
     ap.add_argument("--refs", type=Path, nargs="+", required=True, help="reference .npz files or folders")
     ap.add_argument("--names", nargs="*", default=None, help="only references whose file name contains one of these")
+    ap.add_argument("--split", default=None, help="SPLIT_JSON:NAME, e.g. models/eval/split.json:train")
+    ap.add_argument("--contents", nargs="*", default=None, help="only these content labels (e.g. walk walk-turn-left)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--iters", type=int, default=100)
     ap.add_argument("--num-envs", type=int, default=256)
@@ -157,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-preview", action="store_true", help="ablation: current reference frame only")
     ap.add_argument("--device", default=None)
     args = ap.parse_args(argv)
-    refs, skipped = load_references(args.refs, args.names)
+    refs, skipped = load_references(args.refs, args.names, split=args.split, contents=args.contents)
     for s in skipped:
         print(f"[tracker] skipping infeasible reference {s}")
     if not refs:

@@ -1,0 +1,143 @@
+"""The tracker's control law and safety rules, without ROS: one call per robot state.
+
+The node feeds it each /g1/state; it returns the joint targets to send and what happened. Keeping this
+out of the node lets offline evaluation run the very same controller against the simulator core.
+Safety (SPEC section 8): targets clamped to joint limits; a NaN anywhere -> hold; a fall or divergence
+reported by the robot -> stop; stale state is detected by the node (wall clock) and handled with `hold()`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+from pathlib import Path
+
+import numpy as np
+
+from g1_robot import NUM_JOINTS, robot_table
+from tracker_node.policy import PolicyConfig, ProprioHistory, TrackerPolicy, assemble, load_policy, proprio_frame
+from tracker_node.reference import ReferenceArrays, ReferenceBank
+
+
+class Mode(IntEnum):
+    """Mirrors style_msgs/TrackingStatus MODE_*."""
+
+    IDLE = 0
+    TRACKING = 1
+    HOLD = 2
+    STOPPED = 3
+
+
+@dataclass
+class Command:
+    positions: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+
+
+@dataclass
+class StepResult:
+    command: Command | None
+    mode: Mode
+    done: bool
+    success: bool
+    reason: str
+    frame: int
+    progress: float
+    tracking_error: float
+
+
+def normalised_joint_error(q: np.ndarray, q_ref: np.ndarray) -> float:
+    """Mean over joints of |q - q_ref| / joint range (0 = perfect, 1 = a full range off)."""
+    t = robot_table()
+    return float(np.mean(np.abs(q - q_ref) / (t.upper - t.lower)))
+
+
+class TrackingController:
+    """Runs one reference: policy (or plain PD playback when no policy is given) plus safety rules."""
+
+    HOLD_KD_SCALE = 3.0
+
+    def __init__(self, policy: TrackerPolicy | None, cfg: PolicyConfig | None = None):
+        self.policy = policy
+        self.cfg = policy.cfg if policy is not None else (cfg or PolicyConfig())
+        self.table = robot_table()
+        self.kp, self.kd = self.table.gains(self.cfg.gain_set)
+        self.bank: ReferenceBank | None = None
+        self.last_target: np.ndarray | None = None
+        self.last_q: np.ndarray | None = None
+        self.mode = Mode.IDLE
+
+    @staticmethod
+    def from_checkpoint(path: Path | None) -> "TrackingController":
+        if path is None or not Path(path).is_file():
+            return TrackingController(None)
+        policy, _ = load_policy(Path(path))
+        return TrackingController(policy)
+
+    @property
+    def name(self) -> str:
+        return "policy" if self.policy is not None else "pd-playback"
+
+    def start(self, ref: ReferenceArrays, t0: float, start_frame: int = 0) -> None:
+        self.bank = ReferenceBank([ref])
+        self.ref = ref
+        self.t0 = t0 - start_frame / ref.fps
+        self.prev_action = np.zeros((1, NUM_JOINTS))
+        self.history: ProprioHistory | None = None
+        self.errors: list[float] = []
+        self.last_q: np.ndarray | None = None
+        self.last_target: np.ndarray | None = None
+        self.mode = Mode.TRACKING
+
+    def hold(self) -> Command:
+        """Damped hold at the last commanded pose: it was keeping the robot up, while the measured pose
+        has sagged under gravity (holding that sags further). Measured or default pose if none was sent."""
+        q = self.last_target if self.last_target is not None else \
+            self.last_q if self.last_q is not None else self.table.default_pose
+        return Command(self.table.clamp(q), self.kp.copy(), self.kd * self.HOLD_KD_SCALE)
+
+    def step(self, t: float, quat_wxyz: np.ndarray, ang_vel_b: np.ndarray, q: np.ndarray, dq: np.ndarray,
+             robot_status: int = 0) -> StepResult:
+        assert self.bank is not None, "start() first"
+        ref, dt = self.ref, self.cfg.control_dt
+        tr = t - self.t0
+        frame = int(min(round(tr * ref.fps), ref.num_frames - 1))
+        progress = float(np.clip(tr / ref.duration, 0.0, 1.0)) if ref.duration > 0 else 1.0
+        err = float(np.mean(self.errors)) if self.errors else 0.0
+        if robot_status in (2, 3):
+            self.mode = Mode.STOPPED
+            reason = "fall" if robot_status == 2 else "diverged"
+            return StepResult(self.hold(), self.mode, True, False, reason, frame, progress, err)
+        values = np.concatenate([quat_wxyz, ang_vel_b, q, dq])
+        if not np.isfinite(values).all():
+            self.mode = Mode.HOLD
+            return StepResult(self.hold(), self.mode, False, False, "non-finite state", frame, progress, err)
+        self.last_q = q.copy()
+        q_ref_now = self.bank.sample("q", np.array([0]), np.array([tr]))[0]
+        self.errors.append(normalised_joint_error(q, q_ref_now))
+        err = float(np.mean(self.errors))
+        if tr >= ref.duration - 1e-6:
+            self.mode = Mode.IDLE
+            return StepResult(None, self.mode, True, True, "completed", frame, 1.0, err)
+        frame_vec = proprio_frame(quat_wxyz[None], ang_vel_b[None], q[None], dq[None], self.prev_action,
+                                  self.table.default_pose).astype(np.float32)
+        if self.history is None:
+            self.history = ProprioHistory(1, self.cfg.history)
+            self.history.reset(np.array([0]), frame_vec)
+        else:
+            self.history.push(frame_vec)
+        q_next = self.bank.sample("q", np.array([0]), np.array([tr + dt]))[0]
+        if self.policy is not None:
+            obs = assemble(self.history, self.bank.preview(np.array([0]), np.array([tr])), self.cfg)
+            action = np.clip(self.policy.act(obs), -10.0, 10.0)
+            if not np.isfinite(action).all():
+                self.mode = Mode.HOLD
+                return StepResult(self.hold(), self.mode, False, False, "non-finite action", frame, progress, err)
+            self.prev_action = action
+            target = q_next + self.cfg.action_scale * action[0]
+        else:
+            target = q_next
+        self.mode = Mode.TRACKING
+        self.last_target = self.table.clamp(target)
+        return StepResult(Command(self.last_target.copy(), self.kp.copy(), self.kd.copy()), self.mode, False, False,
+                          "", frame, progress, err)

@@ -1,0 +1,154 @@
+"""tracker_node and the bridge as separate processes over DDS (lockstep): a full trial, stale state, bad goals."""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from styleg1_bringup.graph import Graph, python_module
+from training.tracker.synthetic import synthetic_reference
+
+pytestmark = pytest.mark.ros
+
+
+class ActionClient:
+    def __init__(self):
+        import rclpy
+        from rclpy.action import ActionClient as RclActionClient
+        from rclpy.executors import SingleThreadedExecutor
+        from style_msgs.action import TrackReference
+        from style_msgs.msg import TrackingStatus
+
+        from styleg1_bringup.interfaces import TOPICS
+
+        self.rclpy, self.TrackReference = rclpy, TrackReference
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("test_tracker_client", context=self.ctx)
+        self.client = RclActionClient(self.node, TrackReference, "/tracker/track")
+        self.status: list[tuple[float, object]] = []
+        self.node.create_subscription(TrackingStatus, "/tracker/status",
+                                      lambda m: self.status.append((time.monotonic(), m)), TOPICS["/tracker/status"].qos())
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._spin, daemon=True)
+        self._t.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def track(self, ref_msg, timeout=120.0, reset=True):
+        assert self.client.wait_for_server(timeout_sec=30.0)
+        goal = self.TrackReference.Goal(reference=ref_msg, start_frame=0, reset_to_start=reset)
+        handle = None
+        for _ in range(3):  # a goal sent while DDS discovery is still settling can go unanswered: resend
+            fut = self.client.send_goal_async(goal)
+            end = time.monotonic() + 10
+            while not fut.done() and time.monotonic() < end:
+                time.sleep(0.02)
+            if fut.done():
+                handle = fut.result()
+                break
+        assert handle is not None, "the tracker never answered the goal"
+        assert handle.accepted
+        rfut = handle.get_result_async()
+        end = time.monotonic() + timeout
+        while not rfut.done() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert rfut.done(), "no result"
+        return rfut.result().result
+
+    def close(self):
+        self._stop.set()
+        self._t.join(2)
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture()
+def graph(tmp_path):
+    with Graph(tmp_path / "logs") as g:
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
+        g.start(python_module("tracker_node", "tracker_node.node", "--controller", "pd"))
+        yield g
+
+
+def test_pd_playback_trial_over_dds_completes(graph):
+    from tracker_node.node import reference_to_msg
+
+    ref = synthetic_reference(4.0)
+    c = ActionClient()
+    try:
+        res = c.track(reference_to_msg(ref))
+    finally:
+        c.close()
+    assert res.success, res.reason
+    assert res.reason == "completed"
+    assert res.frames_tracked == pytest.approx(4.0 * 50, abs=2)
+    assert res.duration_s == pytest.approx(4.0, abs=0.05)
+    assert res.tracking_error < 0.02
+    print(f"\nPD playback of a 4 s synthetic reference: mean normalised joint error {res.tracking_error:.4f}")
+
+
+def test_stale_state_triggers_a_damped_hold_within_three_periods(graph):
+    from style_msgs.msg import TrackingStatus
+
+    from tracker_node.node import reference_to_msg
+
+    ref = synthetic_reference(8.0)
+    c = ActionClient()
+    bridge = graph.nodes["g1_sim_bridge"].proc.pid
+    result = {}
+    try:
+        th = threading.Thread(target=lambda: result.update(r=c.track(reference_to_msg(ref))), daemon=True)
+        th.start()
+        end = time.monotonic() + 30
+        while not any(m.mode == TrackingStatus.MODE_TRACKING and m.frame > 30 for _, m in c.status):
+            assert time.monotonic() < end, "tracking never started"
+            time.sleep(0.01)
+        os.kill(bridge, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        time.sleep(0.5)
+        holds = [t for t, m in c.status if t >= t_stop and m.mode == TrackingStatus.MODE_HOLD]
+        os.kill(bridge, signal.SIGCONT)
+        th.join(60)
+    finally:
+        os.kill(bridge, signal.SIGCONT)
+        c.close()
+    assert holds, "no hold reported"
+    latency = holds[0] - t_stop
+    print(f"\nstale state -> hold reported after {latency * 1e3:.0f} ms (3 periods = 60 ms, watchdog every 20 ms)")
+    assert latency < 0.2
+    log = graph.nodes["tracker_node"]
+    assert any("holding with damping" in line for line in log.lines)
+    # the state came back within the abort window, so the trial went on to the end
+    assert result["r"].success, result["r"].reason
+
+
+def test_bad_goals_are_refused(graph):
+    from tracker_node.node import reference_to_msg
+
+    c = ActionClient()
+    try:
+        bad = reference_to_msg(synthetic_reference(1.0))
+        bad.joint_positions = bad.joint_positions[:-5]
+        res = c.track(bad, reset=False)
+        assert not res.success and "joint_positions" in res.reason
+        bad = reference_to_msg(synthetic_reference(1.0))
+        bad.root_position = [float("nan")] * len(bad.root_position)
+        res = c.track(bad, reset=False)
+        assert not res.success and "NaN" in res.reason
+        bad.num_frames = 1
+        res = c.track(bad, reset=False)
+        assert not res.success and "frame" in res.reason
+        # still serving
+        res = c.track(reference_to_msg(synthetic_reference(1.0)))
+        assert res.success, res.reason
+    finally:
+        c.close()
