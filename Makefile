@@ -3,7 +3,7 @@ SHELL := /bin/bash
 ENV := source scripts/env.sh
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test bench trial clean help
+.PHONY: setup demo test bench trial references train-tracker evaluate-tracker clean help
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -26,6 +26,21 @@ bench: setup
 
 trial: setup
 	@$(ENV) && python -m styleg1_bringup.trial stand --mode lockstep --duration 10
+
+WALK_CONTENTS := walk walk-turn-left walk-turn-right walk-back walk-left walk-right
+TRACKER_ROLLOUTS ?= 4
+
+references: setup
+	@$(ENV) && python -m retarget_node.batch --data "$$STYLEG1_DATA" --out .cache/references
+
+train-tracker: setup
+	@$(ENV) && python -m training.tracker.train --refs .cache/references --split models/eval/split.json:train \
+		--contents $(WALK_CONTENTS) --out runs/tracker/walk_generalist --iters 100000 --num-envs 192 --save-every 20
+
+evaluate-tracker: setup
+	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/policy.pt --refs .cache/references \
+		--split models/eval/split.json:test --contents walk walk-turn-left walk-turn-right \
+		--rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval.json
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log .cache/stamps

@@ -110,3 +110,20 @@ def test_training_runs_resumes_and_writes_curves(tmp_path, ref):
     policy, contract = load_policy(out / "policy.pt")
     assert contract.extra["iteration"] == 3
     assert json.loads((out / "config.json").read_text())["references"] == [ref.name]
+
+
+def test_offline_evaluation_runs_the_node_controller_at_1khz(tmp_path, ref):
+    from training.tracker.evaluate import _init_worker, rollout
+
+    path = tmp_path / "synthetic.npz"
+    np.savez(path, fps=np.asarray(ref.fps), root_position=ref.root_position, root_orientation=ref.root_orientation,
+             joint_positions=ref.joint_positions, joint_velocities=ref.joint_velocities,
+             root_linear_velocity_b=ref.root_linear_velocity_b, root_angular_velocity_b=ref.root_angular_velocity_b,
+             foot_contacts=ref.foot_contacts, end_effector_positions=ref.end_effector_positions)
+    _init_worker(None)  # PD playback
+    from training.tracker.evaluate import EvalConfig
+
+    calm = rollout(str(path), seed=1, cfg=EvalConfig(push_velocity=0.0, randomize=False))
+    assert calm["success"] and calm["reason"] == "completed" and calm["tracking_error"] < 0.02
+    shoved = rollout(str(path), seed=1, cfg=EvalConfig(push_velocity=3.0, push_interval_s=(0.2, 0.3)))
+    assert not shoved["success"] and shoved["reason"] == "fall"

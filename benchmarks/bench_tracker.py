@@ -1,0 +1,57 @@
+"""Tracker training throughput: PPO collection on both cores and where its time goes."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from training.tracker.env import EnvConfig, TrackingEnv
+from training.tracker.ppo import PPO, PPOConfig
+from training.tracker.synthetic import synthetic_reference
+from tracker_node.policy import TrackerPolicy
+from tracker_node.reference import ReferenceBank
+
+
+def run(num_envs: int = 192, steps: int = 48) -> list[tuple[str, float, str]]:
+    torch.set_num_threads(1)
+    bank = ReferenceBank([synthetic_reference(6.0)])
+    env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=2))
+    policy = TrackerPolicy(env.pcfg)
+    ppo = PPO(policy, PPOConfig(steps_per_env=steps))
+    obs = env.observe()
+    ppo.collect(env, obs)  # warm-up
+    t0 = time.perf_counter()
+    batch, obs, _ = ppo.collect(env, obs)
+    t_collect = time.perf_counter() - t0
+    n = num_envs * steps
+    # components, same sizes, same process
+    targets = np.repeat(env.table.default_pose[None], num_envs, 0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.sim.step(targets)
+    t_phys = time.perf_counter() - t0
+    zero = np.zeros((num_envs, 29))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(zero)
+    t_env = time.perf_counter() - t0
+    o = torch.as_tensor(obs)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        with torch.no_grad():
+            d = policy.dist(o)
+            d.log_prob(d.sample()).sum(-1)
+            policy.value(o)
+    t_pol = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ppo.update(batch)
+    t_upd = time.perf_counter() - t0
+    total = t_collect
+    return [
+        ("train_env_steps_per_s", n / t_collect, f"env-steps/s (PPO collection, {num_envs} envs, 2 physics threads)"),
+        ("train_time_share_physics", t_phys / total, "of collection (MuJoCo batch step, 4x5 ms)"),
+        ("train_time_share_obs_reward", max(t_env - t_phys, 0.0) / total, "of collection (observation, reward, resets)"),
+        ("train_time_share_policy", t_pol / total, "of collection (actor + critic forward, sampling)"),
+        ("train_update_s_per_sample_us", t_upd / n * 1e6, "us per sample (3 epochs x 4 minibatches)"),
+    ]

@@ -1,0 +1,148 @@
+"""Offline tracker evaluation: N seeded rollouts per reference on the bridge core at 1 kHz PD.
+
+    python -m training.tracker.evaluate --policy models/tracker/policy.pt --refs .cache/references \\
+        --split models/eval/split.json:test --contents walk walk-turn-left walk-turn-right --rollouts 4
+
+Each rollout uses the deployed controller (`tracker_node.controller`, the node's own code) against
+`G1Sim` with capsule feet at 1 kHz, a seeded domain-randomisation draw and velocity pushes every 1-3 s.
+Success = the reference ran to its end with no fall, no divergence and no safety stop. Prints
+`sim_success_rate` and `tracking_error` and writes a JSON with every rollout.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    push_interval_s: tuple[float, float] = (1.0, 3.0)
+    push_velocity: float = 0.3      # m/s, horizontal velocity push (evaluation: milder than training)
+    randomize: bool = True
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(policy_path: str | None) -> None:
+    import torch
+
+    from g1_sim_bridge.sim import G1Sim
+    from tracker_node.controller import TrackingController
+
+    torch.set_num_threads(1)
+    _WORKER["sim"] = G1Sim()
+    _WORKER["controller"] = TrackingController.from_checkpoint(Path(policy_path) if policy_path else None)
+
+
+def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
+    from tracker_node.reference import ReferenceArrays
+
+    sim, ctl = _WORKER["sim"], _WORKER["controller"]
+    ref = ReferenceArrays.load(Path(ref_path))
+    rng = np.random.default_rng(seed)
+    if cfg.randomize:
+        sim.randomize(seed)
+    else:
+        sim.clear_randomization()
+    q0 = ref.root_orientation[0]
+    sim.reset(ref.root_position[0], [q0[3], q0[0], q0[1], q0[2]], ref.joint_positions[0],
+              joint_vel=ref.joint_velocities[0], place_on_ground=True)
+    ctl.start(ref, sim.sim_time)
+    next_push = rng.uniform(*cfg.push_interval_s)
+    steps = int(np.ceil(ref.duration / 0.02)) + 2
+    res = None
+    for _ in range(steps):
+        st = sim.state()
+        res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status))
+        if res.done:
+            break
+        if res.command is not None:
+            sim.set_targets(res.command.positions, kp=res.command.kp, kd=res.command.kd)
+        if sim.sim_time >= next_push and cfg.push_velocity > 0:
+            a = rng.uniform(0, 2 * np.pi)
+            sim.push_velocity([cfg.push_velocity * rng.uniform(0.5, 1.0) * np.cos(a),
+                               cfg.push_velocity * rng.uniform(0.5, 1.0) * np.sin(a), 0.0])
+            next_push = sim.sim_time + rng.uniform(*cfg.push_interval_s)
+        sim.advance(0.02)
+    assert res is not None
+    return {"reference": ref.name, "seed": seed, "success": bool(res.done and res.success),
+            "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
+            "progress": res.progress}
+
+
+def _run(args) -> dict:
+    return rollout(*args)
+
+
+def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int = 2, seed: int = 0) -> dict:
+    jobs = [(str(r), seed + 1000 * i + k) for i, r in enumerate(refs) for k in range(rollouts)]
+    t0 = time.monotonic()
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(str(policy) if policy else None,)) as pool:
+        results = []
+        for i, r in enumerate(pool.imap_unordered(_run, jobs, chunksize=2)):
+            results.append(r)
+            if (i + 1) % max(1, len(jobs) // 20) == 0 or i + 1 == len(jobs):
+                sr = np.mean([x["success"] for x in results])
+                print(f"[evaluate] {i + 1}/{len(jobs)} rollouts, success so far {sr:.3f}", flush=True)
+    sr = float(np.mean([r["success"] for r in results])) if results else float("nan")
+    err = float(np.mean([r["tracking_error"] for r in results])) if results else float("nan")
+    reasons: dict[str, int] = {}
+    for r in results:
+        reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
+    return {"sim_success_rate": sr, "tracking_error": err, "rollouts": len(results), "references": len(refs),
+            "reasons": reasons, "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
+            "results": results}
+
+
+def main(argv: list[str] | None = None) -> int:
+    from training.tracker.train import load_references  # noqa: F401  (filters shared with training)
+
+    ap = argparse.ArgumentParser(prog="training.tracker.evaluate", description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", type=Path, default=None, help="checkpoint; omit for the PD-playback baseline")
+    ap.add_argument("--refs", type=Path, nargs="+", required=True)
+    ap.add_argument("--split", default=None)
+    ap.add_argument("--contents", nargs="*", default=None)
+    ap.add_argument("--rollouts", type=int, default=4, help="rollouts per reference")
+    ap.add_argument("--max-refs", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    from training.tracker.train import clip_content
+
+    files: list[Path] = []
+    for p in args.refs:
+        files += sorted(p.rglob("*.npz")) if p.is_dir() else [p]
+    if args.split:
+        sp, _, name = args.split.rpartition(":")
+        allowed = set(json.loads(Path(sp).read_text())["splits"][name])
+        files = [f for f in files if f.stem in allowed]
+    if args.contents:
+        files = [f for f in files if clip_content(f.stem) in args.contents]
+    from tracker_node.reference import ReferenceArrays
+
+    files = [f for f in files if ReferenceArrays.feasible(f)[0]]
+    if args.max_refs:
+        files = files[:args.max_refs]
+    if not files:
+        print("[evaluate] no references")
+        return 2
+    out = evaluate(args.policy, files, args.rollouts, args.workers)
+    print(f"sim_success_rate: {out['sim_success_rate']:.4f} ({out['rollouts']} rollouts on {out['references']} references)")
+    print(f"tracking_error: {out['tracking_error']:.4f} (mean normalised joint deviation)")
+    print(f"reasons: {out['reasons']}")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
