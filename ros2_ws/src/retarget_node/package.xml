@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>retarget_node</name>
+  <version>0.1.0</version>
+  <description>Human motion (SMPL-22) to Unitree G1 29-DoF references: Pinocchio IK under joint limits, planted feet, feasibility filter, batch cache and the ROS node.</description>
+  <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>style_msgs</exec_depend>
+  <exec_depend>g1_robot</exec_depend>
+  <exec_depend>g1_sim_bridge</exec_depend>
+  <exec_depend>style_gen_node</exec_depend>
+  <exec_depend>styleg1_bringup</exec_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,69 @@
+"""Fixtures for the retargeting tests: the read-only shared data set and a few real clips.
+
+SPEC section 4: tests find the data through STYLEG1_DATA (default <repo>/../shared/data); under CI=true a
+missing data set is a failure, otherwise the data tests are skipped.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+# offscreen rendering (retarget_node.render) needs the GL backend chosen before mujoco is first imported
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+BANDAI = Path("bandai_namco_motion") / "dataset"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    root = Path(os.environ.get("STYLEG1_DATA", REPO_ROOT.parent / "shared" / "data"))
+    needed = [root / BANDAI]
+    missing = [str(p) for p in needed if not p.is_dir()]
+    if missing:
+        msg = f"shared data missing: {missing} (set STYLEG1_DATA)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return root
+
+
+def clip_path(root: Path, name: str) -> Path:
+    part = "Bandai-Namco-Research-Motiondataset-1" if name.startswith("dataset-1") else "Bandai-Namco-Research-Motiondataset-2"
+    p = root / BANDAI / part / "data" / f"{name}.bvh"
+    if not p.is_file():
+        pytest.fail(f"expected clip {p} is missing from the shared data")
+    return p
+
+
+@pytest.fixture(scope="session")
+def clip(shared_data):
+    """Load a clip by name as (joints (T,22,3) REP-103, fps)."""
+    from retarget_node.core import load_bvh_rep103
+
+    cache: dict = {}
+
+    def get(name: str):
+        if name not in cache:
+            cache[name] = load_bvh_rep103(clip_path(shared_data, name))
+        return cache[name]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def retargeted(clip):
+    """Retargeted references of real clips, computed once per session."""
+    from retarget_node.core import retarget
+
+    cache: dict = {}
+
+    def get(name: str):
+        if name not in cache:
+            j, fps = clip(name)
+            cache[name] = retarget(j, fps, reference_id=f"ref-{name}", source_motion_id=name)
+        return cache[name]
+
+    return get
