@@ -35,10 +35,10 @@ references: setup
 
 train-tracker: setup
 	@$(ENV) && python -m training.tracker.train --refs .cache/references --split models/eval/split.json:train \
-		--contents $(WALK_CONTENTS) --out runs/tracker/walk_generalist --iters 100000 --num-envs 192 --save-every 20
+		--contents $(WALK_CONTENTS) --out models/tracker/walk_generalist --iters 100000 --num-envs 192 --save-every 20
 
 evaluate-tracker: setup
-	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/policy.pt --refs .cache/references \
+	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/walk_generalist/policy.pt --refs .cache/references \
 		--split models/eval/split.json:test --contents walk walk-turn-left walk-turn-right \
 		--rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval.json
 

@@ -8,6 +8,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 90) + 10 ))}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export PYTHONUNBUFFERED=1
+# offscreen MuJoCo rendering through Mesa EGL (no GPU, no display); must be set before mujoco is imported
+export MUJOCO_GL="${MUJOCO_GL:-egl}"
 if [ -f "$_styleg1_root/.venv/bin/activate" ]; then
   # shellcheck disable=SC1091
   . "$_styleg1_root/.venv/bin/activate"

@@ -7,11 +7,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from styleg1_bringup.bag import read_bag
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: videos render offscreen
+
+from styleg1_bringup.bag import read_bag  # noqa: E402
 
 
 def trial_series(bag_dir: Path) -> dict[str, np.ndarray]:
@@ -95,11 +99,107 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="styleg1_bringup.analysis", description=__doc__.splitlines()[0])
     ap.add_argument("bag", type=Path)
     ap.add_argument("--png", type=Path, default=None)
+    ap.add_argument("--video", type=Path, default=None, help="MP4/GIF of the executed motion")
     args = ap.parse_args(argv)
-    print(json.dumps(summarize(args.bag), indent=2))
+    summary = summarize(args.bag)
+    m = executed_motion(args.bag)
+    if m.num_frames > 3:
+        summary["executed"] = motion_metrics(m.joint_positions, foot_positions(m), m.fps)
+    print(json.dumps(summary, indent=2))
     if args.png:
         print(f"plot: {plot_trial(args.bag, args.png)}")
+    if args.video:
+        print(f"video: {render_video(m, args.video)}")
     return 0
+
+
+
+# ---------------------------------------------------------------------------------------------------
+# Executed motion: base pose + joints from the bag, feet by forward kinematics, metrics, video.
+# ---------------------------------------------------------------------------------------------------
+@dataclass
+class ExecutedMotion:
+    """The robot's motion as recorded (one row per unique simulation stamp)."""
+
+    t: np.ndarray                  # (T,) s
+    root_position: np.ndarray      # (T,3)
+    root_orientation: np.ndarray   # (T,4) x y z w
+    joint_positions: np.ndarray    # (T,29)
+    joint_names: tuple[str, ...]
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def fps(self) -> float:
+        return float(1.0 / np.median(np.diff(self.t))) if self.t.size > 1 else 50.0
+
+
+def executed_motion(bag_dir: Path, t_from: float | None = None) -> ExecutedMotion:
+    from g1_robot import JOINT_NAMES
+
+    bag = read_bag(bag_dir, ["/g1/ground_truth", "/g1/state"])
+    gt, st = bag["/g1/ground_truth"], bag["/g1/state"]
+    ts_gt, i_gt = np.unique(np.round(gt.stamp, 6), return_index=True)
+    ts_st, i_st = np.unique(np.round(st.stamp, 6), return_index=True)
+    common, a, b = np.intersect1d(ts_gt, ts_st, return_indices=True)
+    ig, is_ = i_gt[a], i_st[b]
+    if t_from is not None:
+        keep = common >= t_from - 1e-9
+        common, ig, is_ = common[keep], ig[keep], is_[keep]
+    pos = np.stack([gt[f"pose.pose.position.{c}"][ig] for c in "xyz"], -1)
+    quat = np.stack([gt[f"pose.pose.orientation.{c}"][ig] for c in "xyzw"], -1)
+    return ExecutedMotion(common, pos, quat, np.asarray(st["joint_positions"])[is_], tuple(JOINT_NAMES))
+
+
+def foot_positions(m: ExecutedMotion) -> np.ndarray:
+    """(T,2,3) world positions of the G1 foot sites by MuJoCo forward kinematics."""
+    import mujoco
+
+    from g1_robot import FOOT_SITES, JOINT_NAMES
+    from g1_sim_bridge.model import ModelConfig, build_model
+
+    model = build_model(ModelConfig(visual_meshes=False))
+    data = mujoco.MjData(model)
+    qadr = np.array([model.joint(j).qposadr[0] for j in JOINT_NAMES])
+    sites = [model.site(s).id for s in FOOT_SITES]
+    out = np.zeros((m.num_frames, 2, 3))
+    for k in range(m.num_frames):
+        data.qpos[:3] = m.root_position[k]
+        x, y, z, w = m.root_orientation[k]
+        data.qpos[3:7] = (w, x, y, z)
+        data.qpos[qadr] = m.joint_positions[k]
+        mujoco.mj_kinematics(model, data)
+        out[k] = data.site_xpos[sites]
+    return out
+
+
+def motion_metrics(joint_positions: np.ndarray, feet: np.ndarray, fps: float) -> dict:
+    """FSF / A_pos / J_pos (paper eq. 9-13) of a robot trajectory: feet (T,2,3) z-up, joints (T,29)."""
+    from style_gen_node.motion import metrics
+
+    return {"fsf_m_per_frame": float(metrics.fsf(feet, fps, "z", foot_indices=None)),
+            "a_pos": float(metrics.a_pos(joint_positions, fps)), "j_pos": float(metrics.j_pos(joint_positions, fps)),
+            "fps": fps}
+
+
+def render_video(m: ExecutedMotion, out: Path, fps_out: float = 25.0, width: int = 480, height: int = 320) -> Path:
+    """MP4 (or GIF by suffix) of the executed G1 motion, MuJoCo offscreen (EGL/OSMesa, no GPU needed)."""
+    import imageio.v2 as imageio
+
+    from retarget_node.render import render_frames
+
+    every = max(1, int(round(m.fps / fps_out)))
+    frames = render_frames(m, None, width, height, every)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() == ".gif":
+        imageio.mimsave(out, frames, duration=every / m.fps, loop=0)
+    else:
+        from style_gen_node.motion.render import write_mp4
+
+        write_mp4(frames, out, m.fps / every)
+    return out
 
 
 if __name__ == "__main__":

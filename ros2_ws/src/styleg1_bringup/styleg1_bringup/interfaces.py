@@ -33,17 +33,22 @@ class TopicSpec:
         return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
+# The streams have deep histories: a lockstep bridge publishes several hundred messages per wall second, and
+# a reliable writer drops the oldest unacknowledged samples once a slower reader (the recorder writing
+# sqlite on a loaded machine) is more than `depth` behind. 1000 samples is 20 s of 50 Hz data.
+STREAM_DEPTH = 1000
+
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec("/style_gen/motion", "style_msgs/msg/HumanMotion", depth=5),
     TopicSpec("/reference", "style_msgs/msg/RobotReference", depth=1, transient_local=True),
-    TopicSpec("/tracker/status", "style_msgs/msg/TrackingStatus", depth=10),
-    TopicSpec("/g1/joint_targets", "style_msgs/msg/JointTargets", depth=50),
-    TopicSpec("/g1/state", "style_msgs/msg/RobotState", depth=50),
-    TopicSpec("/g1/joint_states", "sensor_msgs/msg/JointState", depth=50),
-    TopicSpec("/g1/imu", "sensor_msgs/msg/Imu", depth=50),
-    TopicSpec("/g1/ground_truth", "nav_msgs/msg/Odometry", depth=50),
-    TopicSpec("/g1/contacts", "style_msgs/msg/FootContacts", depth=50),
-    TopicSpec("/clock", "rosgraph_msgs/msg/Clock", depth=50),
+    TopicSpec("/tracker/status", "style_msgs/msg/TrackingStatus", depth=STREAM_DEPTH),
+    TopicSpec("/g1/joint_targets", "style_msgs/msg/JointTargets", depth=STREAM_DEPTH),
+    TopicSpec("/g1/state", "style_msgs/msg/RobotState", depth=STREAM_DEPTH),
+    TopicSpec("/g1/joint_states", "sensor_msgs/msg/JointState", depth=STREAM_DEPTH),
+    TopicSpec("/g1/imu", "sensor_msgs/msg/Imu", depth=STREAM_DEPTH),
+    TopicSpec("/g1/ground_truth", "nav_msgs/msg/Odometry", depth=STREAM_DEPTH),
+    TopicSpec("/g1/contacts", "style_msgs/msg/FootContacts", depth=STREAM_DEPTH),
+    TopicSpec("/clock", "rosgraph_msgs/msg/Clock", depth=STREAM_DEPTH),
 )}
 
 SERVICES = {

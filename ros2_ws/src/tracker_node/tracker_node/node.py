@@ -29,7 +29,7 @@ from styleg1_bringup.interfaces import READY_LINE, TOPICS
 from tracker_node.controller import Mode, TrackingController
 from tracker_node.reference import ReferenceArrays
 
-DEFAULT_POLICY = "models/tracker/policy.pt"
+DEFAULT_POLICY = "models/tracker/walk_generalist/policy.pt"
 
 
 def reference_from_msg(msg: RobotReference) -> ReferenceArrays:

@@ -279,3 +279,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+write_mp4 = _write_mp4  # public name: the one MP4 writer of the project (analysis videos use it too)

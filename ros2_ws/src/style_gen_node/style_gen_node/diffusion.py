@@ -1,0 +1,96 @@
+"""Noise schedule and the DDIM sampler with batched classifier-free guidance.
+
+Schedule (as MLD / MCM-LDM): 1000 training steps, scaled-linear betas from 0.00085 to 0.012
+(``betas = linspace(sqrt(b0), sqrt(b1), 1000) ** 2``), epsilon prediction. DDIM (eta = 0) uses the
+"leading" spacing of diffusers with ``steps_offset = 1``: for 50 steps t = 981, 961, ..., 1, and the
+final step goes to alpha_bar = 1 (``set_alpha_to_one``).
+
+Guidance: eps = eps_u + lambda (eps_c - eps_u). The conditional and unconditional passes run as one
+batch of 2B rows; for lambda = 0 (or 1) only the unconditional (conditional) pass is run, which gives
+exactly that pass. All timestep-dependent condition tensors are precomputed once per sample
+(:meth:`Denoiser.plan`), so each DDIM step is only the blocks' attention/FFN work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .models.denoiser import Conditions, Denoiser
+
+
+@dataclass
+class NoiseSchedule:
+    num_train_timesteps: int = 1000
+    beta_start: float = 0.00085
+    beta_end: float = 0.012
+    steps_offset: int = 1
+
+    def __post_init__(self) -> None:
+        self.betas = torch.linspace(self.beta_start ** 0.5, self.beta_end ** 0.5, self.num_train_timesteps,
+                                    dtype=torch.float64) ** 2
+        self.alphas_cumprod = torch.cumprod(1.0 - self.betas, dim=0)
+
+    def alpha_bar(self, t: torch.Tensor) -> torch.Tensor:
+        """alpha_bar_t for integer t (>= 0), float32, on t's device."""
+        return self.alphas_cumprod.to(t.device)[t].float()
+
+    def q_sample(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        ab = self.alpha_bar(t).view(-1, *([1] * (x0.dim() - 1)))
+        return ab.sqrt() * x0 + (1.0 - ab).sqrt() * noise
+
+    def predict_x0(self, x_t: torch.Tensor, t: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
+        ab = self.alpha_bar(t).view(-1, *([1] * (x_t.dim() - 1)))
+        return (x_t - (1.0 - ab).sqrt() * eps) / ab.sqrt()
+
+    def ddim_timesteps(self, steps: int) -> torch.Tensor:
+        """Descending timesteps of a ``steps``-step DDIM run (leading spacing, offset 1)."""
+        if not 1 <= steps <= self.num_train_timesteps:
+            raise ValueError(f"steps must be in 1..{self.num_train_timesteps}, got {steps}")
+        ratio = self.num_train_timesteps // steps
+        ts = torch.arange(steps, dtype=torch.int64) * ratio + self.steps_offset
+        ts = ts.clamp(max=self.num_train_timesteps - 1)
+        return ts.flip(0)
+
+    def prev_alpha_bar(self, t: int, steps: int) -> float:
+        prev = t - self.num_train_timesteps // steps
+        return float(self.alphas_cumprod[prev]) if prev >= 0 else 1.0
+
+
+def ddim_step(x: torch.Tensor, eps: torch.Tensor, ab_t: float, ab_prev: float) -> torch.Tensor:
+    """One deterministic DDIM update (eta = 0)."""
+    x0 = (x - (1.0 - ab_t) ** 0.5 * eps) / ab_t ** 0.5
+    return ab_prev ** 0.5 * x0 + (1.0 - ab_prev) ** 0.5 * eps
+
+
+def branches_for(guidance: float) -> str:
+    return "uncond" if guidance == 0.0 else "cond" if guidance == 1.0 else "both"
+
+
+@torch.no_grad()
+def ddim_sample(model: Denoiser, cond: Conditions, schedule: NoiseSchedule, steps: int = 50, guidance: float = 1.0,
+                seed: int | None = 0, noise: torch.Tensor | None = None, batched_cfg: bool | None = None) -> torch.Tensor:
+    """Sample clean latents ``(B, S, latent_dim)`` for the conditions ``cond`` (B rows).
+
+    ``noise`` (B, S, latent_dim) overrides the seeded start noise. ``batched_cfg=True`` forces the
+    2B-row guided pass even for lambda in {0, 1} (tests compare both paths).
+    """
+    B = cond.content.shape[0]
+    cfg = model.cfg
+    if noise is None:
+        g = torch.Generator().manual_seed(int(seed or 0))
+        noise = torch.randn(B, cfg.latent_tokens, cfg.latent_dim, generator=g)
+    x = noise.to(cond.content.device, torch.float32)
+    ts = schedule.ddim_timesteps(steps)
+    br = "both" if batched_cfg else branches_for(guidance)
+    plan = model.plan(cond, ts.to(x.device), br)
+    for n, t in enumerate(ts.tolist()):
+        if br == "both":
+            eps = model.step(plan, n, torch.cat([x, x]))
+            eps_u, eps_c = eps[:B], eps[B:]
+            eps = eps_u + guidance * (eps_c - eps_u)
+        else:
+            eps = model.step(plan, n, x)
+        x = ddim_step(x, eps, float(schedule.alphas_cumprod[t]), schedule.prev_alpha_bar(t, steps))
+    return x

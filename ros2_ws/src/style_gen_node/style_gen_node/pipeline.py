@@ -1,0 +1,169 @@
+"""Load the generator's checkpoints and run content + style -> stylised motion (no rclpy).
+
+Checkpoints (``models/generator/`` by default; each loadable with ``torch.load(weights_only=True)``):
+  vae.pt            motion VAE + the training split's feature statistics
+  style_encoder.pt  frozen style encoder (one embedding per exemplar)
+  denoiser.pt       the denoiser of the full model (ablations: denoiser_<config>.pt)
+  library.pt        style/content library built by these models (style_gen_node/library.py)
+Every checkpoint carries ``trained`` (False for randomly initialised smoke/test weights) and a ``uid``;
+the denoiser and the library record the uids of the VAE and style encoder they were built with, so a
+mismatched set is refused instead of producing noise passed off as motion.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .diffusion import NoiseSchedule, ddim_sample
+from .models.denoiser import Denoiser
+from .models.style_encoder import StyleEncoder
+from .models.vae import MotionVAE
+from .motion import features as F
+from .motion.dataset import FPS, repo_root
+
+MODEL_DIR_ENV = "STYLEG1_GENERATOR_DIR"
+VAE_FILE, STYLE_FILE, DENOISER_FILE, LIBRARY_FILE = "vae.pt", "style_encoder.pt", "denoiser.pt", "library.pt"
+TRAIN_COMMANDS = ("python -m training.generator.train_vae && python -m training.generator.train_style_encoder && "
+                  "python -m training.generator.train_diffusion --config full && python -m style_gen_node.library")
+
+
+def default_model_dir() -> Path:
+    env = os.environ.get(MODEL_DIR_ENV)
+    return Path(env) if env else repo_root() / "models" / "generator"
+
+
+class NotTrained(RuntimeError):
+    """The generator has no (trained, consistent) checkpoint set."""
+
+
+def remove_root(x: torch.Tensor, stats: F.FeatureStats) -> torch.Tensor:
+    """Normalised features with the root trajectory channels (dims 0:3: yaw and xz velocity) set to a
+    raw value of zero, i.e. the root-removed content the content stream sees."""
+    x = x.clone()
+    zero = torch.as_tensor(-stats.mean[0:3] / stats.std[0:3], dtype=x.dtype, device=x.device)
+    x[..., 0:3] = zero
+    return x
+
+
+def trajectory(x: torch.Tensor) -> torch.Tensor:
+    """The trajectory stream's input: normalised dims 0:3 of the content."""
+    return x[..., 0:3]
+
+
+def load_checkpoint(path: Path, kind: str) -> dict:
+    if not path.is_file():
+        raise NotTrained(f"{path} missing")
+    ck = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(ck, dict) or ck.get("kind") != kind:
+        raise NotTrained(f"{path} is not a {kind} checkpoint")
+    return ck
+
+
+@dataclass
+class GeneratorBundle:
+    vae: MotionVAE
+    style_encoder: StyleEncoder
+    denoiser: Denoiser
+    stats: F.FeatureStats
+    schedule: NoiseSchedule = field(default_factory=NoiseSchedule)
+    library: dict | None = None
+    trained: bool = True
+    info: dict = field(default_factory=dict)
+
+    @property
+    def max_frames(self) -> int:
+        return min(self.vae.cfg.max_frames, self.denoiser.cfg.max_frames)
+
+    @classmethod
+    def load(cls, model_dir: str | os.PathLike | None = None, denoiser_file: str = DENOISER_FILE,
+             device: str = "cpu") -> "GeneratorBundle":
+        """Load a consistent checkpoint set; raises :class:`NotTrained` saying what is missing."""
+        d = Path(model_dir) if model_dir is not None else default_model_dir()
+        v = load_checkpoint(d / VAE_FILE, "vae")
+        s = load_checkpoint(d / STYLE_FILE, "style_encoder")
+        n = load_checkpoint(d / denoiser_file, "denoiser")
+        if n.get("vae_uid") != v.get("uid") or n.get("style_encoder_uid") != s.get("uid"):
+            raise NotTrained(f"{d / denoiser_file} was trained with other VAE/style-encoder checkpoints than the ones in {d}")
+        vae = MotionVAE.from_config_dict(v["config"])
+        vae.load_state_dict(v["state_dict"])
+        enc = StyleEncoder.from_config_dict(s["config"])
+        enc.load_state_dict(s["state_dict"])
+        den = Denoiser.from_config_dict(n["config"])
+        den.load_state_dict(n["state_dict"])
+        stats = F.FeatureStats(np.asarray(v["stats_mean"], dtype=np.float64), np.asarray(v["stats_std"], dtype=np.float64))
+        library, lib_note = None, "no library"
+        lp = d / LIBRARY_FILE
+        if lp.is_file():
+            lib = torch.load(lp, map_location="cpu", weights_only=True)
+            if lib.get("vae_uid") == v.get("uid") and lib.get("style_encoder_uid") == s.get("uid"):
+                library, lib_note = lib, f"library {len(lib['contents'])} contents, {len(lib['styles'])} styles"
+            else:
+                lib_note = f"{lp} ignored: built with other models"
+        trained = bool(v.get("trained") and s.get("trained") and n.get("trained"))
+        untrained = [name for name, ck in (("vae", v), ("style encoder", s), ("denoiser", n)) if not ck.get("trained")]
+        info = {"model_dir": str(d), "denoiser_file": denoiser_file, "library": lib_note, "untrained": untrained,
+                "fusion": den.cfg.fusion}
+        b = cls(vae, enc, den, stats, library=library, trained=trained, info=info)
+        return b.to(device)
+
+    def to(self, device: str) -> "GeneratorBundle":
+        for m in (self.vae, self.style_encoder, self.denoiser):
+            m.to(device).eval()
+            for p in m.parameters():
+                p.requires_grad_(False)
+        self.device = device
+        return self
+
+    # ------------------------------------------------------------------ encodings
+    def normalize(self, raw_features: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(self.stats.normalize(np.asarray(raw_features, dtype=np.float64)), dtype=torch.float32)
+
+    @torch.no_grad()
+    def style_embedding(self, x_norm: torch.Tensor) -> torch.Tensor:
+        """One exemplar (T, 263) normalised -> (embed_dim,)."""
+        return self.style_encoder.embed_exemplar(x_norm.to(self.device))
+
+    @torch.no_grad()
+    def content_latent(self, x_norm: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, T, 263) normalised content -> posterior mean of its root-removed version (B, S, dz)."""
+        return self.vae.encode_mean(remove_root(x_norm.to(self.device), self.stats), mask)
+
+    # ------------------------------------------------------------------ generation
+    @torch.no_grad()
+    def generate(self, content_norm: torch.Tensor, style_emb: torch.Tensor, guidance: float = 1.0, seed: int = 0,
+                 steps: int = 50, content_latent: torch.Tensor | None = None,
+                 noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """content_norm (B, T, 263), style_emb (B, E) -> (raw features (B, T, 263), joints (B, T, 22, 3)).
+
+        Joints are in the generator frame (y up, metres), recovered with ``J(.)``.
+        """
+        x = content_norm.to(self.device)
+        B, T, _ = x.shape
+        if content_latent is None:
+            content_latent = self.content_latent(x)
+        cond = self.denoiser.encode_conditions(content_latent.to(self.device), trajectory(x), None,
+                                               style_emb.to(self.device))
+        if noise is None:
+            g = torch.Generator().manual_seed(int(seed))
+            noise = torch.randn(B, self.denoiser.cfg.latent_tokens, self.denoiser.cfg.latent_dim, generator=g)
+        z = ddim_sample(self.denoiser, cond, self.schedule, steps, guidance, noise=noise)
+        feats = self.stats.denormalize(self.vae.decode(z, T))
+        return feats, F.recover_from_ric(feats)
+
+
+def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
+    """Atomic torch.save (a reader never sees a half-written checkpoint)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+
+
+__all__ = ["GeneratorBundle", "NotTrained", "TRAIN_COMMANDS", "remove_root", "trajectory", "save_checkpoint",
+           "default_model_dir", "FPS"]

@@ -1,0 +1,228 @@
+"""Request validation and handling of the generate service, independent of ROS (node.py wraps it).
+
+A request names content and style each either by library id (``walk``, ``proud``) or by a BVH path
+under one of the allowed roots, plus guidance scale, seed, DDIM steps and duration. Every problem is
+answered with ``success=False`` and a message saying what is wrong; :meth:`GeneratorService.handle`
+never raises. Without a trained, consistent checkpoint set every request is refused with
+"generator not trained: run ..." rather than answered with noise.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .motion import bvh as B
+from .motion import features as F
+from .motion.dataset import FPS, data_root, repo_root
+from .motion.skeleton import MAPPINGS
+from .pipeline import TRAIN_COMMANDS, GeneratorBundle, NotTrained
+
+
+class RequestError(ValueError):
+    """A request the service refuses; the message is sent back to the client."""
+
+
+@dataclass
+class ServiceConfig:
+    allowed_roots: list[Path] = field(default_factory=lambda: [data_root(), repo_root()])
+    max_guidance: float = 5.0
+    max_steps: int = 1000
+    default_steps: int = 50
+    min_content_s: float = 1.0
+    min_style_s: float = 1.0
+    max_bvh_bytes: int = B.DEFAULT_MAX_BYTES
+
+
+@dataclass
+class Request:
+    content: str
+    style: str
+    guidance_scale: float = 1.0
+    seed: int = 0
+    steps: int = 0
+    duration_s: float = 0.0
+
+
+@dataclass
+class Result:
+    success: bool
+    message: str
+    positions: np.ndarray | None = None  # (T, 22, 3) REP-103 (x fwd, y left, z up), metres
+    features: np.ndarray | None = None  # (T, 263) un-normalised
+    fps: float = FPS
+    generation_time_s: float = 0.0
+    content: str = ""
+    style: str = ""
+    guidance_scale: float = float("nan")
+    seed: int = -1
+
+    @property
+    def num_frames(self) -> int:
+        return 0 if self.positions is None else int(self.positions.shape[0])
+
+
+@dataclass
+class _Motion:
+    features: torch.Tensor  # (T, 263) normalised
+    label: str
+    latent: torch.Tensor | None = None  # library content latent (full length)
+    embedding: torch.Tensor | None = None  # library style embedding
+
+
+def looks_like_path(spec: str) -> bool:
+    return spec.lower().endswith(".bvh") or "/" in spec or os.sep in spec or spec.startswith("~")
+
+
+class GeneratorService:
+    def __init__(self, bundle: GeneratorBundle | None, config: ServiceConfig | None = None,
+                 load_error: str | None = None) -> None:
+        self.bundle = bundle
+        self.config = config or ServiceConfig()
+        self.roots = [Path(r).expanduser().resolve() for r in self.config.allowed_roots]
+        self.lock = threading.Lock()  # one generation at a time; callers queue on it
+        if bundle is None:
+            self.not_trained = f"generator not trained: {load_error or 'no checkpoints'}; run: {TRAIN_COMMANDS}"
+        elif not bundle.trained:
+            self.not_trained = (f"generator not trained: checkpoint(s) {', '.join(bundle.info.get('untrained', []))} in "
+                                f"{bundle.info.get('model_dir')} are randomly initialised (flagged untrained); run: "
+                                f"{TRAIN_COMMANDS}")
+        else:
+            self.not_trained = None
+
+    @classmethod
+    def from_model_dir(cls, model_dir=None, config: ServiceConfig | None = None, denoiser_file: str = "denoiser.pt"):
+        try:
+            return cls(GeneratorBundle.load(model_dir, denoiser_file), config)
+        except NotTrained as e:
+            return cls(None, config, load_error=str(e))
+
+    # ------------------------------------------------------------------ validation
+    def validate(self, req: Request) -> tuple[float, int, int, float]:
+        """Scalar checks -> (guidance, seed, steps, duration); raises :class:`RequestError`."""
+        c = self.config
+        for name in ("content", "style"):
+            v = getattr(req, name)
+            if not isinstance(v, str) or not v.strip():
+                raise RequestError(f"{name} is empty: give a library id or a BVH path")
+        g = float(req.guidance_scale)
+        if not math.isfinite(g):
+            raise RequestError(f"guidance_scale is {g}: must be a finite number in [0, {c.max_guidance:g}]")
+        if not 0.0 <= g <= c.max_guidance:
+            raise RequestError(f"guidance_scale {g:g} out of range [0, {c.max_guidance:g}]")
+        seed = int(req.seed)
+        if seed < 0:
+            raise RequestError(f"seed {seed} must be >= 0")
+        steps = int(req.steps) or c.default_steps
+        if not 1 <= steps <= c.max_steps:
+            raise RequestError(f"steps {steps} out of range [1, {c.max_steps}] (0 = default {c.default_steps})")
+        dur = float(req.duration_s)
+        if not math.isfinite(dur) or dur < 0.0:
+            raise RequestError(f"duration_s {dur} must be finite and >= 0 (0 = the content's length)")
+        return g, seed, steps, dur
+
+    def _path(self, spec: str, role: str) -> Path:
+        p = Path(spec).expanduser()
+        if not p.is_absolute():
+            p = repo_root() / p
+        real = p.resolve()
+        if not any(real == r or r in real.parents for r in self.roots):
+            raise RequestError(f"{role} path {spec} is outside the allowed roots {[str(r) for r in self.roots]}")
+        if not real.is_file():
+            raise RequestError(f"{role} BVH {spec} not found")
+        return real
+
+    def _read_bvh(self, path: Path, role: str) -> np.ndarray:
+        try:
+            head = B.read_bvh(path, max_bytes=self.config.max_bvh_bytes)
+            mapping = next((m for m in MAPPINGS.values() if B.joint_names_present(head, m.source_joints())), None)
+            if mapping is None:
+                raise RequestError(f"{role} BVH {path}: skeleton not supported (no joint mapping in "
+                                   f"{list(MAPPINGS)} matches its joint names)")
+            joints = B.load_bvh_smpl22(path, mapping=mapping, target_fps=FPS, max_bytes=self.config.max_bvh_bytes)
+            if joints.shape[0] < 2:
+                raise RequestError(f"{role} BVH {path} is too short: {joints.shape[0]} frame(s) at {FPS:g} fps")
+            feats = F.extract_features(joints)
+        except RequestError:
+            raise
+        except (B.BVHError, OSError, ValueError, KeyError, IndexError) as e:
+            raise RequestError(f"{role} BVH {path} unreadable: {e}") from e
+        if not np.isfinite(feats).all():
+            raise RequestError(f"{role} BVH {path} gives non-finite motion features")
+        return feats
+
+    def resolve(self, spec: str, role: str) -> _Motion:
+        b = self.bundle
+        spec = spec.strip()
+        if looks_like_path(spec):
+            feats = self._read_bvh(self._path(spec, role), role)
+            x = b.normalize(feats)
+            label = spec
+        else:
+            lib = (b.library or {}).get("contents" if role == "content" else "styles", {})
+            if spec not in lib:
+                known = ", ".join(sorted(lib)) or "none (no library built; give a BVH path)"
+                raise RequestError(f"unknown {role} id {spec!r}; library {role} ids: {known}")
+            entry = lib[spec]
+            if role == "style":
+                return _Motion(torch.empty(0, 263), spec, embedding=entry["embedding"].float())
+            return _Motion(entry["features"].float(), spec, latent=entry["latent"].float())
+        need = self.config.min_content_s if role == "content" else self.config.min_style_s
+        if x.shape[0] < need * FPS:
+            raise RequestError(f"{role} BVH {spec} is too short: {x.shape[0] / FPS:.2f} s, need at least {need:g} s")
+        return _Motion(x, label)
+
+    # ------------------------------------------------------------------ handling
+    def handle(self, req: Request) -> Result:
+        t0 = time.perf_counter()
+        try:
+            g, seed, steps, dur = self.validate(req)
+            if self.not_trained:
+                raise RequestError(self.not_trained)
+            with self.lock:
+                return self._generate(req, g, seed, steps, dur, t0)
+        except RequestError as e:
+            return Result(False, str(e), generation_time_s=time.perf_counter() - t0)
+        except Exception as e:  # noqa: BLE001 - the service must keep serving
+            return Result(False, f"internal error: {type(e).__name__}: {e} ({traceback.format_exc(limit=2)})",
+                          generation_time_s=time.perf_counter() - t0)
+
+    def _generate(self, req: Request, g: float, seed: int, steps: int, dur: float, t0: float) -> Result:
+        b = self.bundle
+        content = self.resolve(req.content, "content")
+        style = self.resolve(req.style, "style")
+        T_avail = content.features.shape[0]
+        T_max = b.max_frames
+        notes = []
+        if dur == 0.0:
+            T = min(T_avail, T_max)
+            if T_avail > T_max:
+                notes.append(f"content cropped to the generator's maximum {T_max / FPS:g} s")
+        else:
+            T = int(round(dur * FPS))
+            if T > T_max:
+                raise RequestError(f"duration_s {dur:g} exceeds the generator's maximum {T_max / FPS:g} s")
+            if T > T_avail:
+                raise RequestError(f"duration_s {dur:g} is longer than the content ({T_avail / FPS:g} s)")
+            if T < self.config.min_content_s * FPS:
+                raise RequestError(f"duration_s {dur:g} is shorter than the minimum {self.config.min_content_s:g} s")
+        x = content.features[:T][None]
+        latent = content.latent[None] if content.latent is not None and T == T_avail else None
+        emb = style.embedding if style.embedding is not None else b.style_embedding(style.features)
+        feats, joints = b.generate(x, emb[None], g, seed, steps, content_latent=latent)
+        feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
+        if not (np.isfinite(feats).all() and np.isfinite(joints).all()):
+            raise RequestError("generation produced non-finite values (checkpoint broken?)")
+        msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g}, seed {seed}"
+        if notes:
+            msg += "; " + "; ".join(notes)
+        return Result(True, msg, B.generator_to_rep103(joints).astype(np.float32), feats.astype(np.float32), FPS,
+                      time.perf_counter() - t0, content.label, style.label, g, seed)

@@ -1,0 +1,83 @@
+"""A blocking client for the StyleG1 graph (services and the tracking action), in its own rclpy context.
+
+Used by the main job, the evaluation harness and the tests, so that each does not grow its own copy of
+"wait for the server, send, spin until done".
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+
+class GraphClient:
+    def __init__(self, name: str = "styleg1_client"):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self._stop = threading.Event()
+        self._spin = threading.Thread(target=self._run, daemon=True)
+        self._spin.start()
+        self._clients: dict = {}
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.ex.spin_once(timeout_sec=0.02)
+
+    @staticmethod
+    def _wait(fut, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < end:
+            time.sleep(0.01)
+        return fut.done()
+
+    def call(self, srv_type, name: str, request, timeout: float = 60.0):
+        """Call a service; raises TimeoutError with the service name when it is absent or silent."""
+        cli = self._clients.get(name) or self.node.create_client(srv_type, name)
+        self._clients[name] = cli
+        if not cli.wait_for_service(timeout_sec=min(timeout, 30.0)):
+            raise TimeoutError(f"service {name} is not available")
+        fut = cli.call_async(request)
+        if not self._wait(fut, timeout):
+            raise TimeoutError(f"service {name} did not answer within {timeout:.0f} s")
+        return fut.result()
+
+    def run_action(self, action_type, name: str, goal, timeout: float = 600.0, feedback=None):
+        """Send a goal and wait for its result; resends a goal that discovery lost (no answer in 10 s)."""
+        from rclpy.action import ActionClient
+
+        cli = self._clients.get(name) or ActionClient(self.node, action_type, name)
+        self._clients[name] = cli
+        if not cli.wait_for_server(timeout_sec=30.0):
+            raise TimeoutError(f"action server {name} is not available")
+        handle = None
+        for _ in range(3):
+            fut = cli.send_goal_async(goal, feedback_callback=feedback)
+            if self._wait(fut, 10.0):
+                handle = fut.result()
+                break
+        if handle is None:
+            raise TimeoutError(f"action server {name} never answered the goal")
+        if not handle.accepted:
+            raise RuntimeError(f"goal rejected by {name}")
+        rfut = handle.get_result_async()
+        if not self._wait(rfut, timeout):
+            raise TimeoutError(f"action {name} gave no result within {timeout:.0f} s")
+        return rfut.result().result
+
+    def close(self) -> None:
+        self._stop.set()
+        self._spin.join(timeout=2.0)
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.ctx)
+
+    def __enter__(self) -> "GraphClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,101 @@
+"""Request validation and handling of the generate service (no ROS)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from gen_helpers import short_bvh
+from style_gen_node.service import GeneratorService, Request, ServiceConfig
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture()
+def svc(tiny_dir, tmp_path, shared_bvh):
+    roots = [shared_bvh.parents[3], tmp_path / "user"]
+    (tmp_path / "user").mkdir()
+    return GeneratorService.from_model_dir(tiny_dir, ServiceConfig(allowed_roots=roots))
+
+
+def test_good_requests(svc, shared_bvh):
+    r = svc.handle(Request("walk", "proud", 1.0, 0, 10, 2.5))
+    assert r.success, r.message
+    assert r.num_frames == 50 and r.positions.shape == (50, 22, 3) and r.features.shape == (50, 263)
+    assert np.isfinite(r.positions).all() and r.fps == 20.0
+    assert r.content == "walk" and r.style == "proud" and r.seed == 0
+    # duration 0 = the content's whole length (6 s in the test library)
+    assert svc.handle(Request("walk", "proud", 0.5, 1, 5, 0.0)).num_frames == 120
+    # BVH exemplar and BVH content from an allowed root
+    r = svc.handle(Request(str(shared_bvh), "proud", 2.0, 3, 5, 3.0))
+    assert r.success and r.num_frames == 60, r.message
+    r = svc.handle(Request("walk", str(shared_bvh), 2.0, 3, 5))
+    assert r.success, r.message
+    # same seed -> same motion; another seed -> another motion
+    a = svc.handle(Request("walk", "proud", 2.0, 7, 5, 2.0)).positions
+    b = svc.handle(Request("walk", "proud", 2.0, 7, 5, 2.0)).positions
+    c = svc.handle(Request("walk", "proud", 2.0, 8, 5, 2.0)).positions
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize("req, text", [
+    (Request("jog", "proud"), "unknown content id 'jog'"),
+    (Request("walk", "shy"), "unknown style id 'shy'"),
+    (Request("", "proud"), "content is empty"),
+    (Request("walk", "proud", float("nan")), "guidance_scale is nan"),
+    (Request("walk", "proud", -0.5), "guidance_scale -0.5 out of range"),
+    (Request("walk", "proud", 7.0), "out of range [0, 5]"),
+    (Request("walk", "proud", 1.0, -1), "seed -1"),
+    (Request("walk", "proud", 1.0, 0, 1001), "steps 1001 out of range"),
+    (Request("walk", "proud", 1.0, 0, 0, float("inf")), "duration_s inf"),
+    (Request("walk", "proud", 1.0, 0, 0, -1.0), "duration_s -1"),
+    (Request("walk", "proud", 1.0, 0, 0, 8.0), "longer than the content"),
+    (Request("walk", "proud", 1.0, 0, 0, 11.0), "exceeds the generator's maximum"),
+    (Request("walk", "proud", 1.0, 0, 0, 0.3), "shorter than the minimum"),
+    (Request("walk", "/etc/hostname"), "outside the allowed roots"),
+    (Request("walk", "../../../etc/x.bvh"), "outside the allowed roots"),
+])
+def test_bad_requests_are_refused_with_a_clear_message(svc, req, text):
+    r = svc.handle(req)
+    assert not r.success and text in r.message, r.message
+    assert r.positions is None
+
+
+def test_bad_bvh_files(svc, tmp_path, shared_bvh):
+    user = tmp_path / "user"
+    (user / "junk.bvh").write_text("not a bvh at all\n")
+    r = svc.handle(Request("walk", str(user / "junk.bvh")))
+    assert not r.success and "unreadable" in r.message
+    r = svc.handle(Request("walk", str(user / "missing.bvh")))
+    assert not r.success and "not found" in r.message
+    short = short_bvh(shared_bvh, user / "short.bvh", 12)  # 0.4 s at 30 fps
+    r = svc.handle(Request("walk", str(short)))
+    assert not r.success and "too short" in r.message, r.message
+    r = svc.handle(Request(str(short), "proud"))
+    assert not r.success and "too short" in r.message
+    assert svc.handle(Request("walk", "proud", 1.0, 0, 5)).success  # still serving
+
+
+def test_untrained_or_missing_checkpoints_are_refused(untrained_dir, tmp_path):
+    s = GeneratorService.from_model_dir(untrained_dir)
+    r = s.handle(Request("walk", "proud"))
+    assert not r.success and r.message.startswith("generator not trained:") and "python -m training.generator" in r.message
+    s = GeneratorService.from_model_dir(tmp_path / "nothing")
+    r = s.handle(Request("walk", "proud"))
+    assert not r.success and r.message.startswith("generator not trained:") and "missing" in r.message
+    # scalar validation still comes first
+    assert "guidance_scale is nan" in s.handle(Request("walk", "proud", math.nan)).message
+
+
+def test_mismatched_checkpoint_set_is_refused(tiny_dir, tmp_path):
+    import shutil
+
+    from gen_helpers import write_tiny_checkpoints
+
+    other = write_tiny_checkpoints(tmp_path / "other", trained=True, seed=1, library=False)
+    shutil.copy(other / "vae.pt", tiny_dir / "vae.pt")  # denoiser + library now belong to another VAE
+    r = GeneratorService.from_model_dir(tiny_dir).handle(Request("walk", "proud"))
+    assert not r.success and "generator not trained" in r.message and "other VAE" in r.message

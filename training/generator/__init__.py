@@ -1,0 +1,1 @@
+"""Training of the generator: motion VAE, style encoder, physics-aware latent diffusion (+ ablations)."""

@@ -1,0 +1,139 @@
+"""Shared training utilities: device, seeds, resumable state, CSV curves, progress lines, batch samplers."""
+
+from __future__ import annotations
+
+import csv
+import os
+import random
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from style_gen_node.motion import dataset as D
+from style_gen_node.motion import features as F
+
+
+def select_device(name: str = "auto") -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    if torch.cuda.is_available():
+        torch.cuda.manual_seed_all(seed)
+
+
+def atomic_save(obj, path: str | os.PathLike) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def save_state(path: Path, step: int, model: torch.nn.Module, opt: torch.optim.Optimizer, extra: dict | None = None) -> None:
+    atomic_save({"step": step, "model": model.state_dict(), "opt": opt.state_dict(),
+                 "torch_rng": torch.get_rng_state(), "extra": extra or {}}, path)
+
+
+def load_state(path: Path, model: torch.nn.Module, opt: torch.optim.Optimizer, device: torch.device) -> tuple[int, dict]:
+    """Resume from ``path`` if it exists; returns (step, extra) (0, {} when starting fresh)."""
+    if not path.is_file():
+        return 0, {}
+    st = torch.load(path, map_location=device, weights_only=True)
+    model.load_state_dict(st["model"])
+    opt.load_state_dict(st["opt"])
+    torch.set_rng_state(st["torch_rng"].cpu())
+    return int(st["step"]), dict(st.get("extra", {}))
+
+
+class CurveLog:
+    """Append-only CSV of training curves (one row per logged step); survives resumes."""
+
+    def __init__(self, path: Path, fields: Sequence[str], resume_step: int) -> None:
+        self.path, self.fields = Path(path), ["step", "wall_s", *fields]
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        rows = []
+        if self.path.is_file() and resume_step > 0:
+            with open(self.path, newline="") as fh:
+                rows = [r for r in csv.DictReader(fh) if int(r["step"]) <= resume_step]
+        with open(self.path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, self.fields)
+            w.writeheader()
+            w.writerows(rows)
+
+    def add(self, step: int, wall_s: float, **vals) -> None:
+        with open(self.path, "a", newline="") as fh:
+            csv.DictWriter(fh, self.fields).writerow({"step": step, "wall_s": f"{wall_s:.1f}",
+                                                      **{k: f"{v:.6g}" for k, v in vals.items()}})
+
+
+class Progress:
+    """Plain progress lines (no tqdm dependency): step, rate, ETA and the latest values."""
+
+    def __init__(self, name: str, total: int, start: int, every: int) -> None:
+        self.name, self.total, self.every = name, total, max(1, every)
+        self.t0, self.s0 = time.time(), start
+
+    def __call__(self, step: int, **vals) -> None:
+        if step % self.every and step != self.total:
+            return
+        rate = (step - self.s0) / max(1e-9, time.time() - self.t0)
+        eta = (self.total - step) / max(rate, 1e-9)
+        parts = " ".join(f"{k} {v:.4g}" for k, v in vals.items())
+        print(f"[{self.name}] step {step}/{self.total} {parts} ({rate:.2f} it/s, ETA {eta / 60:.1f} min)", flush=True)
+
+
+def load_index(data: str | None, seed: int, cache: str | None = None) -> D.MotionIndex:
+    index = D.MotionIndex.build(data, seed=seed, cache_dir=cache)
+    index.preload()
+    return index
+
+
+class WindowSampler:
+    """Random normalised windows of training clips for the VAE: a clip uniformly, a length uniformly in
+    [min_len, max_len] (capped by the clip), a random start. Deterministic in (seed, step)."""
+
+    def __init__(self, feats: Sequence[np.ndarray], stats: F.FeatureStats, max_len: int, min_len: int, seed: int) -> None:
+        self.x = [stats.normalize(f.astype(np.float64)).astype(np.float32) for f in feats if f.shape[0] >= min(min_len, 16)]
+        self.max_len, self.min_len, self.seed = max_len, min_len, seed
+
+    def batch(self, step: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+        rng = np.random.default_rng([self.seed, step])
+        picks = []
+        for _ in range(size):
+            x = self.x[int(rng.integers(len(self.x)))]
+            hi = min(self.max_len, x.shape[0])
+            L = int(rng.integers(min(self.min_len, hi), hi + 1))
+            s = int(rng.integers(0, x.shape[0] - L + 1))
+            picks.append(x[s:s + L])
+        T = max(p.shape[0] for p in picks)
+        out = np.zeros((size, T, F.FEATURE_DIM), dtype=np.float32)
+        mask = np.zeros((size, T), dtype=bool)
+        for i, p in enumerate(picks):
+            out[i, :len(p)] = p
+            mask[i, :len(p)] = True
+        return torch.from_numpy(out), torch.from_numpy(mask)
+
+
+def collate(items: list[dict]) -> dict:
+    out = {}
+    for k in items[0]:
+        v = [it[k] for it in items]
+        out[k] = torch.stack(v) if isinstance(v[0], torch.Tensor) else v
+    return out
+
+
+def masked_smooth_l1(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """SmoothL1 over the valid frames (``mask`` (B, T)); any trailing dims are averaged."""
+    e = torch.nn.functional.smooth_l1_loss(a, b, reduction="none")
+    e = e.reshape(e.shape[0], e.shape[1], -1).mean(-1)
+    m = mask.to(e.dtype)
+    return (e * m).sum() / m.sum().clamp_min(1.0)

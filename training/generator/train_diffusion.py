@@ -1,0 +1,207 @@
+"""Train the physics-aware multi-condition latent denoiser (or one of its ablations / the baseline).
+
+    python -m training.generator.train_diffusion --config full --out models/generator --steps 20000
+    (--config no_contact | no_smooth | no_both | mcm_ldm; see training/generator/configs.py)
+
+Needs the frozen ``<out>/vae.pt`` and ``<out>/style_encoder.pt``. Self-reconstruction training as in
+MCM-LDM: the content window (root removed) -> VAE posterior mean = content condition; its normalised
+dims 0:3 = trajectory; an exemplar window from ANOTHER clip of the same style -> frozen style encoder =
+style condition; target x0 = VAE posterior mean of the content window. Loss = MSE(eps, eps_hat)
++ w_contact * L_contact + w_smooth * L_smooth, the physics terms computed on the decoded
+x0_hat = (x_t - sqrt(1 - a_t) eps_hat) / sqrt(a_t) -> frozen decoder -> de-normalise -> J(.), weighted per
+sample by alpha_bar_t (default) or 1[t < 300]. The style embedding is replaced by zeros with probability
+p_drop (classifier-free guidance). Resumable; writes ``<out>/denoiser.pt`` (full) or
+``<out>/denoiser_<config>.pt`` and ``<state-dir>/curves.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import uuid
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from style_gen_node.diffusion import NoiseSchedule
+from style_gen_node.models.common import checkpoint_payload, count_parameters
+from style_gen_node.models.denoiser import Denoiser
+from style_gen_node.models.style_encoder import StyleEncoder
+from style_gen_node.models.vae import MotionVAE
+from style_gen_node.motion import dataset as D
+from style_gen_node.motion import features as F
+from style_gen_node.pipeline import STYLE_FILE, VAE_FILE, load_checkpoint, remove_root
+
+from . import common as C
+from . import physics as P
+from .configs import SIZES, VARIANTS, Variant, denoiser_config
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--config", choices=sorted(VARIANTS), default="full")
+    p.add_argument("--out", type=Path, default=Path("models/generator"))
+    p.add_argument("--state-dir", type=Path, default=None, help="default runs/generator/diffusion_<config>")
+    p.add_argument("--data", default=None)
+    p.add_argument("--cache", default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--size", choices=sorted(SIZES), default="default")
+    p.add_argument("--steps", type=int, default=20000)
+    p.add_argument("--batch", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--w-contact", type=float, default=None, help="override the config's weight")
+    p.add_argument("--w-smooth", type=float, default=None)
+    p.add_argument("--physics-weighting", choices=["alpha_bar", "threshold", "none"], default=None)
+    p.add_argument("--p-drop", type=float, default=None)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--log-every", type=int, default=50)
+    p.add_argument("--save-every", type=int, default=500)
+    p.add_argument("--val-every", type=int, default=1000)
+    return p.parse_args(argv)
+
+
+class Frozen:
+    """The frozen VAE + style encoder + statistics the denoiser trains against."""
+
+    def __init__(self, vae: MotionVAE, enc: StyleEncoder, mean: torch.Tensor, std: torch.Tensor, stats: F.FeatureStats):
+        self.vae, self.enc, self.mean, self.std, self.stats = vae.eval(), enc.eval(), mean, std, stats
+        for m in (vae, enc):
+            for p in m.parameters():
+                p.requires_grad_(False)
+
+    @torch.no_grad()
+    def conditions(self, b: dict, device) -> dict:
+        x, m = b["content"].to(device), b["mask"].to(device)
+        return {"x": x, "mask": m, "traj": b["traj"].to(device),
+                "z0": self.vae.encode_mean(x, m),
+                "content_latent": self.vae.encode_mean(remove_root(x, self.stats), m),
+                "style": self.enc.embed(b["exemplar"].to(device), b["exemplar_mask"].to(device))}
+
+    def joints(self, x_norm: torch.Tensor) -> torch.Tensor:
+        return F.recover_from_ric(x_norm * self.std + self.mean)
+
+
+def diffusion_loss(den: Denoiser, fz: Frozen, sched: NoiseSchedule, c: dict, v: Variant,
+                   gen: torch.Generator | None = None, t: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+    z0 = c["z0"]
+    B, dev = z0.shape[0], z0.device
+    if t is None:
+        t = torch.randint(0, sched.num_train_timesteps, (B,), generator=gen).to(dev)
+    noise = torch.randn(z0.shape, generator=gen).to(dev)
+    drop = (torch.rand(B, generator=gen) < v.p_drop).to(dev)
+    x_t = sched.q_sample(z0, t, noise)
+    eps = den(x_t, t, c["content_latent"], c["traj"], c["mask"], c["style"], drop_style=drop)
+    l_mse = torch.mean((eps - noise) ** 2)
+    total = l_mse
+    parts = {"mse": l_mse.item()}
+    if v.physics:
+        ab = sched.alpha_bar(t)
+        w = P.timestep_weight(ab, t, v.physics_weighting, v.physics_t_max)
+        x0_hat = sched.predict_x0(x_t, t, eps)
+        rec = fz.vae.decode(x0_hat, c["x"].shape[1], c["mask"])
+        q_pred, q_ref = fz.joints(rec), fz.joints(c["x"])
+        if v.w_contact > 0:
+            lc = (w * P.contact_loss(q_pred, q_ref, c["mask"])).mean()
+            total = total + v.w_contact * lc
+            parts["contact"] = lc.item()
+        if v.w_smooth > 0:
+            ls = (w * P.smoothness_loss(q_pred, q_ref, c["mask"])).mean()
+            total = total + v.w_smooth * ls
+            parts["smooth"] = ls.item()
+    parts["loss"] = total.item()
+    return total, parts
+
+
+def load_frozen(out: Path, device) -> tuple[Frozen, dict, dict]:
+    v = load_checkpoint(out / VAE_FILE, "vae")
+    s = load_checkpoint(out / STYLE_FILE, "style_encoder")
+    for name, ck in (("vae", v), ("style encoder", s)):
+        if not ck.get("trained"):
+            print(f"[diffusion] WARNING: the {name} checkpoint is flagged untrained", flush=True)
+    vae = MotionVAE.from_config_dict(v["config"])
+    vae.load_state_dict(v["state_dict"])
+    enc = StyleEncoder.from_config_dict(s["config"])
+    enc.load_state_dict(s["state_dict"])
+    stats = F.FeatureStats(np.asarray(v["stats_mean"], np.float64), np.asarray(v["stats_std"], np.float64))
+    fz = Frozen(vae.to(device), enc.to(device), torch.as_tensor(stats.mean, dtype=torch.float32, device=device),
+                torch.as_tensor(stats.std, dtype=torch.float32, device=device), stats)
+    return fz, v, s
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    torch.set_num_threads(a.threads)
+    C.seed_everything(a.seed)
+    device = C.select_device(a.device)
+    t_start = time.time()
+    variant = VARIANTS[a.config]
+    over = {k: val for k, val in (("w_contact", a.w_contact), ("w_smooth", a.w_smooth),
+                                  ("physics_weighting", a.physics_weighting), ("p_drop", a.p_drop)) if val is not None}
+    variant = replace(variant, **over)
+    state_dir = a.state_dir or Path(f"runs/generator/diffusion_{variant.name}")
+    fz, vck, sck = load_frozen(a.out, device)
+    index = C.load_index(a.data, a.seed, a.cache)
+    W = fz.vae.cfg.max_frames
+    train_ds = D.StyleTransferDataset(index, "train", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
+                                      target="same", seed=a.seed)
+    val_ds = D.StyleTransferDataset(index, "val", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
+                                    target="same", exemplar_split="val", random_crop=False, seed=a.seed)
+    cfg = denoiser_config(a.size, fz.vae.cfg, fz.enc.cfg.embed_dim, variant)
+    den = Denoiser(cfg).to(device)
+    sched = NoiseSchedule()
+    opt = torch.optim.AdamW(den.parameters(), lr=a.lr, weight_decay=1e-4)
+    state = state_dir / "last.pt"
+    step, extra = C.load_state(state, den, opt, device)
+    wall0 = float(extra.get("wall_s", 0.0))
+    if step:
+        print(f"[diffusion:{variant.name}] resuming from {state} at step {step}", flush=True)
+    print(f"[diffusion:{variant.name}] {count_parameters(den) / 1e6:.2f} M parameters, fusion {cfg.fusion}, "
+          f"{len(train_ds)} clips, device {device}, variant {asdict(variant)}", flush=True)
+    log = C.CurveLog(state_dir / "curves.csv", ["loss", "mse", "contact", "smooth", "val_mse"], step)
+    prog = C.Progress(f"diffusion:{variant.name}", a.steps, step, a.log_every)
+    gen = torch.Generator().manual_seed(a.seed * 1000 + step)
+    # fixed validation batch and timesteps
+    vb = C.collate([val_ds[i] for i in range(min(len(val_ds), 64))])
+    vcond = fz.conditions(vb, device)
+    vt = torch.linspace(0, sched.num_train_timesteps - 1, vcond["z0"].shape[0]).long().to(device)
+    vals: dict = {}
+    t0 = time.time()
+    while step < a.steps:
+        train_ds.set_epoch(step)
+        rng = np.random.default_rng([a.seed, step])
+        b = C.collate([train_ds[int(i)] for i in rng.integers(0, len(train_ds), a.batch)])
+        loss, parts = diffusion_loss(den, fz, sched, fz.conditions(b, device), variant, gen)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(den.parameters(), 1.0)
+        opt.step()
+        step += 1
+        if step % a.val_every == 0 or step == a.steps:
+            den.eval()
+            with torch.no_grad():
+                _, vp = diffusion_loss(den, fz, sched, vcond, replace(variant, p_drop=0.0),
+                                       torch.Generator().manual_seed(123), t=vt)
+            den.train()
+            vals = {"val_mse": vp["mse"]}
+        if step % a.log_every == 0 or step == a.steps:
+            log.add(step, wall0 + time.time() - t0, **parts, **vals)
+        prog(step, **parts, **vals)
+        if step % a.save_every == 0 or step == a.steps:
+            C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0})
+    meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
+            "train_wall_s": wall0 + time.time() - t0, "split_sha1": index.record()["sha1"],
+            "params": count_parameters(den), "variant": asdict(variant), **vals}
+    payload = checkpoint_payload("denoiser", den.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
+                                 vae_uid=vck["uid"], style_encoder_uid=sck["uid"])
+    out = a.out / variant.out_file
+    C.atomic_save(payload, out)
+    print(f"[diffusion:{variant.name}] wrote {out} ({time.time() - t_start:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,133 @@
+"""Train the motion VAE (SmoothL1 features + SmoothL1 joints via J(.) + KL), then freeze it.
+
+    python -m training.generator.train_vae --out models/generator --steps 20000
+
+Data: random 40-200-frame windows of the training split (normalised with its statistics). Resumable:
+the state is saved every ``--save-every`` steps to ``--state-dir`` and the same command continues.
+Writes ``<out>/vae.pt`` (config, weights, feature statistics, ``trained``, ``uid``, meta) and
+``<state-dir>/curves.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from style_gen_node.models.common import checkpoint_payload, count_parameters
+from style_gen_node.models.vae import MotionVAE, kl_divergence
+from style_gen_node.motion import features as F
+from style_gen_node.pipeline import VAE_FILE
+
+from . import common as C
+from .configs import SIZES
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--out", type=Path, default=Path("models/generator"))
+    p.add_argument("--state-dir", type=Path, default=Path("runs/generator/vae"))
+    p.add_argument("--data", default=None)
+    p.add_argument("--cache", default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--size", choices=sorted(SIZES), default="default")
+    p.add_argument("--steps", type=int, default=20000)
+    p.add_argument("--batch", type=int, default=32)
+    p.add_argument("--lr", type=float, default=2e-4)
+    p.add_argument("--min-len", type=int, default=40)
+    p.add_argument("--w-rec", type=float, default=1.0)
+    p.add_argument("--w-joint", type=float, default=1.0)
+    p.add_argument("--w-kl", type=float, default=1e-4)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--log-every", type=int, default=50)
+    p.add_argument("--save-every", type=int, default=500)
+    p.add_argument("--val-every", type=int, default=1000)
+    return p.parse_args(argv)
+
+
+def vae_loss(vae: MotionVAE, x: torch.Tensor, mask: torch.Tensor, mean: torch.Tensor, std: torch.Tensor,
+             w_rec: float = 1.0, w_joint: float = 1.0, w_kl: float = 1e-4) -> tuple[torch.Tensor, dict]:
+    rec, mu, logvar = vae(x, mask)
+    l_rec = C.masked_smooth_l1(rec, x, mask)
+    j_rec = F.recover_from_ric(rec * std + mean)
+    j_ref = F.recover_from_ric(x * std + mean)
+    l_joint = C.masked_smooth_l1(j_rec, j_ref, mask)
+    l_kl = kl_divergence(mu, logvar)
+    total = w_rec * l_rec + w_joint * l_joint + w_kl * l_kl
+    return total, {"loss": total.item(), "rec": l_rec.item(), "joint": l_joint.item(), "kl": l_kl.item()}
+
+
+@torch.no_grad()
+def evaluate(vae: MotionVAE, sampler: C.WindowSampler, mean, std, device, batches: int = 4, batch: int = 32) -> dict:
+    vae.eval()
+    errs, feats = [], []
+    for i in range(batches):
+        x, m = sampler.batch(10_000_000 + i, batch)
+        x, m = x.to(device), m.to(device)
+        rec = vae.decode(vae.encode_mean(x, m), x.shape[1], m)
+        d = (F.recover_from_ric(rec * std + mean) - F.recover_from_ric(x * std + mean)).norm(dim=-1).mean(-1)
+        errs.append((d * m).sum().item() / m.sum().item())
+        feats.append(((rec - x).abs().mean(-1) * m).sum().item() / m.sum().item())
+    vae.train()
+    return {"val_joint_err_cm": 100 * float(np.mean(errs)), "val_feat_l1": float(np.mean(feats))}
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    torch.set_num_threads(a.threads)
+    C.seed_everything(a.seed)
+    device = C.select_device(a.device)
+    t_start = time.time()
+    index = C.load_index(a.data, a.seed, a.cache)
+    stats = index.feature_stats("train")
+    cfg = SIZES[a.size]["vae"]
+    train = C.WindowSampler([index.data(c).features for c in index.clips("train")], stats, cfg.max_frames, a.min_len, a.seed)
+    val = C.WindowSampler([index.data(c).features for c in index.clips("val")], stats, cfg.max_frames, a.min_len, a.seed + 1)
+    mean = torch.as_tensor(stats.mean, dtype=torch.float32, device=device)
+    std = torch.as_tensor(stats.std, dtype=torch.float32, device=device)
+    vae = MotionVAE(cfg).to(device)
+    opt = torch.optim.AdamW(vae.parameters(), lr=a.lr, weight_decay=1e-4)
+    state = a.state_dir / "last.pt"
+    step, extra = C.load_state(state, vae, opt, device)
+    wall0 = float(extra.get("wall_s", 0.0))
+    if step:
+        print(f"[vae] resuming from {state} at step {step}", flush=True)
+    print(f"[vae] {count_parameters(vae) / 1e6:.2f} M parameters, {len(train.x)} training clips, device {device}", flush=True)
+    log = C.CurveLog(a.state_dir / "curves.csv", ["loss", "rec", "joint", "kl", "val_joint_err_cm", "val_feat_l1"], step)
+    prog = C.Progress("vae", a.steps, step, a.log_every)
+    t0 = time.time()
+    vals: dict = {}
+    while step < a.steps:
+        x, m = train.batch(step, a.batch)
+        loss, parts = vae_loss(vae, x.to(device), m.to(device), mean, std, a.w_rec, a.w_joint, a.w_kl)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(vae.parameters(), 1.0)
+        opt.step()
+        step += 1
+        if step % a.val_every == 0 or step == a.steps:
+            vals = evaluate(vae, val, mean, std, device)
+        if step % a.log_every == 0 or step == a.steps:
+            log.add(step, wall0 + time.time() - t0, **parts, **vals)
+        prog(step, **parts, **vals)
+        if step % a.save_every == 0 or step == a.steps:
+            C.save_state(state, step, vae, opt, {"wall_s": wall0 + time.time() - t0})
+    vals = evaluate(vae, val, mean, std, device)
+    meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
+            "train_wall_s": wall0 + time.time() - t0, "split_sha1": index.record()["sha1"],
+            "params": count_parameters(vae), **vals}
+    payload = checkpoint_payload("vae", vae.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
+                                 stats_mean=torch.as_tensor(stats.mean), stats_std=torch.as_tensor(stats.std))
+    C.atomic_save(payload, a.out / VAE_FILE)
+    print(f"[vae] wrote {a.out / VAE_FILE}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
