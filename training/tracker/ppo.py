@@ -42,6 +42,7 @@ class PPO:
         obs_buf = np.zeros((T, n, obs.shape[1]), dtype=np.float32)
         act_buf = np.zeros((T, n, 29), dtype=np.float32)
         logp_buf = np.zeros((T, n), dtype=np.float32)
+        mu_buf = np.zeros((T, n, 29), dtype=np.float32)
         val_buf = np.zeros((T + 1, n), dtype=np.float32)
         rew_buf = np.zeros((T, n), dtype=np.float32)
         done_buf = np.zeros((T, n), dtype=np.float32)
@@ -62,6 +63,7 @@ class PPO:
                 # predecessor being unavailable: use the current value estimate of this step)
                 rew[truncated] += c.gamma * v.cpu().numpy()[truncated]
             obs_buf[k], act_buf[k], logp_buf[k], val_buf[k] = obs, a_np, logp.cpu().numpy(), v.cpu().numpy()
+            mu_buf[k] = d.mean.cpu().numpy()
             rew_buf[k], done_buf[k] = rew, done.astype(np.float32)
             obs = next_obs
             self.policy.norm.update(torch.as_tensor(obs, device=self.device))
@@ -82,7 +84,8 @@ class PPO:
             adv[k] = last
         ret = adv + val_buf[:T]
         batch = {k: torch.as_tensor(v.reshape(T * n, *v.shape[2:]), device=self.device) for k, v in
-                 dict(obs=obs_buf, act=act_buf, logp=logp_buf, adv=adv, ret=ret).items()}
+                 dict(obs=obs_buf, act=act_buf, logp=logp_buf, mu=mu_buf, adv=adv, ret=ret).items()}
+        batch["sigma"] = self.policy.log_std.detach().exp().clone()
         stats = {"reward": float(rew_buf.mean()), "episodes": len(ep_returns),
                  "episode_len": float(np.mean(ep_lens)) if ep_lens else float("nan"),
                  "terminated": n_term, "truncated": n_trunc, **{f"r_{k}": v for k, v in terms_acc.items()}}
@@ -111,7 +114,11 @@ class PPO:
                 torch.nn.utils.clip_grad_norm_(self.policy.parameters(), c.max_grad_norm)
                 self.opt.step()
                 with torch.no_grad():
-                    kl = (batch["logp"][ix] - logp).mean().item()
+                    # analytic KL(old || new) of the diagonal Gaussians: the sample estimate is too noisy
+                    # at these batch sizes and kept driving the adaptive learning rate to its floor
+                    s0, s1 = batch["sigma"], d.stddev
+                    kl = (torch.log(s1 / s0) + (s0**2 + (batch["mu"][ix] - d.mean) ** 2) / (2 * s1**2) - 0.5
+                          ).sum(-1).mean().item()
                 kls.append(kl)
                 pls.append(pl.item())
                 vls.append(vl.item())

@@ -112,6 +112,10 @@ class G1BridgeNode(Node):
                 if self.args.mode == "lockstep":
                     self.publish_all()  # answer so a lockstep controller is not left waiting
                 return
+            if self.commands == 0:
+                # loop figures cover the commanded trial, not the start-up of the other processes
+                self.tick_stats = TickStats()
+                self._t_start_wall, self._t_start_cpu = time.monotonic(), time.process_time()
             self.commands += 1
             self._commands_since_reset += 1
             if self.args.mode == "lockstep":
