@@ -23,13 +23,10 @@ def untrained_dir(tmp_path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def shared_bvh() -> Path:
-    root = Path(os.environ.get("STYLEG1_DATA", REPO.parent / "shared" / "data"))
-    p = root / "bandai_namco_motion" / "dataset" / "Bandai-Namco-Research-Motiondataset-1" / "data" / "dataset-1_bow_active_001.bvh"
+def shared_bvh(shared_data) -> Path:
+    p = shared_data / "bandai_namco_motion" / "dataset" / "Bandai-Namco-Research-Motiondataset-1" / "data" / "dataset-1_bow_active_001.bvh"
     if not p.is_file():
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"shared data missing: {p}")
-        pytest.skip(f"shared data missing: {p}")
+        pytest.fail(f"expected clip {p} is missing from the shared data")
     return p
 
 

@@ -1,33 +1,15 @@
 """Fixtures for the retargeting tests: the read-only shared data set and a few real clips.
 
-SPEC section 4: tests find the data through STYLEG1_DATA (default <repo>/../shared/data); under CI=true a
-missing data set is a failure, otherwise the data tests are skipped.
+The `shared_data` fixture itself lives in tests/conftest.py.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
-# offscreen rendering (retarget_node.render) needs the GL backend chosen before mujoco is first imported
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 REPO_ROOT = Path(__file__).resolve().parents[2]
 BANDAI = Path("bandai_namco_motion") / "dataset"
-
-
-@pytest.fixture(scope="session")
-def shared_data() -> Path:
-    root = Path(os.environ.get("STYLEG1_DATA", REPO_ROOT.parent / "shared" / "data"))
-    needed = [root / BANDAI]
-    missing = [str(p) for p in needed if not p.is_dir()]
-    if missing:
-        msg = f"shared data missing: {missing} (set STYLEG1_DATA)"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
-    return root
 
 
 def clip_path(root: Path, name: str) -> Path:
