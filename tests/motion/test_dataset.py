@@ -89,8 +89,7 @@ def test_split_deterministic_and_disjoint_by_take(clips):
 
 def test_split_matches_the_recorded_one(clips):
     rec = D.split_record(clips, D.make_split(clips, seed=0), seed=0)
-    if not SPLIT_JSON.is_file():
-        pytest.skip("no shipped split record")
+    assert SPLIT_JSON.is_file(), "the split record models/eval/split.json is shipped with the repo"
     shipped = json.loads(SPLIT_JSON.read_text())
     assert shipped["sha1"] == rec["sha1"] and shipped["splits"] == rec["splits"]
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -31,7 +32,8 @@ def test_gif_side_by_side(two_clips, tmp_path):
     assert frames.std() > 1.0  # not a blank image
 
 
-@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="no ffmpeg binary")
+@pytest.mark.skipif(shutil.which("ffmpeg") is None and os.environ.get("CI", "").lower() != "true",
+                    reason="no ffmpeg binary (make setup installs it; under CI its absence fails)")
 def test_mp4(two_clips, tmp_path):
     out = R.render_animation(load_bvh_smpl22(two_clips[0]), tmp_path / "a.mp4", max_frames=4)
     assert out.stat().st_size > 500
