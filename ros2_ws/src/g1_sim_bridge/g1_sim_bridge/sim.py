@@ -48,6 +48,7 @@ class SimConfig:
     fall_tilt_deg: float = 60.0      # pelvis z axis further than this from vertical -> fallen
     max_joint_speed: float = 100.0   # rad/s; faster is a numerical blow-up
     reset_joint_tolerance: float = 0.02  # rad a reset pose may exceed a limit by (then clamped)
+    health_check_every: int = 5      # physics steps between fall / blow-up checks when stepping one at a time
 
 
 @dataclass
@@ -327,7 +328,7 @@ class G1Sim:
             if self._push_until >= 0 and self._step >= self._push_until:
                 self.data.xfrc_applied[:] = 0.0
                 self._push_until = -1
-            if self._check_health():
+            if (k > 1 or self._step % self.cfg.health_check_every == 0) and self._check_health():
                 break
             if (self.status == SimStatus.OK and self._step - self._last_cmd_step > self._stale_steps):
                 self._set_status(SimStatus.STALE_HOLD,
