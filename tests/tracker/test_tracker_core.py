@@ -127,3 +127,26 @@ def test_offline_evaluation_runs_the_node_controller_at_1khz(tmp_path, ref):
     assert calm["success"] and calm["reason"] == "completed" and calm["tracking_error"] < 0.02
     shoved = rollout(str(path), seed=1, cfg=EvalConfig(push_velocity=3.0, push_interval_s=(0.2, 0.3)))
     assert not shoved["success"] and shoved["reason"] == "fall"
+
+
+def test_content_clusters_from_root_path_and_arm_energy(ref):
+    from dataclasses import replace as dc_replace
+
+    from training.tracker.clusters import assign_cluster, cluster_features
+
+    T = ref.num_frames
+    t = np.arange(T) / ref.fps
+    walk = dc_replace(ref, root_position=np.stack([0.8 * t, 0 * t, ref.root_position[:, 2]], -1),
+                      joint_velocities=np.zeros_like(ref.joint_velocities))
+    walk.joint_velocities[:, :12] = 1.0  # legs working, arms still
+    assert assign_cluster(walk) == "straight"
+    yaw = np.linspace(0, np.pi / 2, T)  # a 90 degree turn while walking
+    turn = dc_replace(walk, root_orientation=np.stack([0 * yaw, 0 * yaw, np.sin(yaw / 2), np.cos(yaw / 2)], -1))
+    assert assign_cluster(turn) == "turning"
+    yaw = np.linspace(0, 2.2 * np.pi, T)
+    circle = dc_replace(walk, root_orientation=np.stack([0 * yaw, 0 * yaw, np.sin(yaw / 2), np.cos(yaw / 2)], -1))
+    assert assign_cluster(circle) == "circle"
+    wave = dc_replace(walk, joint_velocities=np.zeros_like(walk.joint_velocities))
+    wave.joint_velocities[:, 15:] = 2.0  # arms only
+    assert assign_cluster(wave) == "upper_body"
+    assert cluster_features(wave)["arm_energy_share"] == pytest.approx(1.0)

@@ -34,7 +34,7 @@ def clip_content(stem: str) -> str:
 
 
 def load_references(paths: list[Path], names: list[str] | None = None, skip_infeasible: bool = True,
-                    split: str | None = None, contents: list[str] | None = None
+                    split: str | None = None, contents: list[str] | None = None, clusters: list[str] | None = None
                     ) -> tuple[list[ReferenceArrays], list[str]]:
     """References from .npz files/folders, optionally restricted to a split (`split.json:train`) and to
     content labels; infeasible ones (the retargeter's verdict) are skipped and reported."""
@@ -57,7 +57,13 @@ def load_references(paths: list[Path], names: list[str] | None = None, skip_infe
         if skip_infeasible and not ok:
             skipped.append(f"{f.stem}: {'; '.join(reasons)}")
             continue
-        refs.append(ReferenceArrays.load(f))
+        ref = ReferenceArrays.load(f)
+        if clusters:
+            from training.tracker.clusters import assign_cluster
+
+            if assign_cluster(ref) not in clusters:
+                continue
+        refs.append(ref)
     return refs, skipped
 
 
@@ -167,6 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--names", nargs="*", default=None, help="only references whose file name contains one of these")
     ap.add_argument("--split", default=None, help="SPLIT_JSON:NAME, e.g. models/eval/split.json:train")
     ap.add_argument("--contents", nargs="*", default=None, help="only these content labels (e.g. walk walk-turn-left)")
+    ap.add_argument("--clusters", nargs="*", default=None,
+                    help="only references of these content clusters (straight turning circle upper_body): an expert")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--iters", type=int, default=100)
     ap.add_argument("--num-envs", type=int, default=256)
@@ -176,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-preview", action="store_true", help="ablation: current reference frame only")
     ap.add_argument("--device", default=None)
     args = ap.parse_args(argv)
-    refs, skipped = load_references(args.refs, args.names, split=args.split, contents=args.contents)
+    refs, skipped = load_references(args.refs, args.names, split=args.split, contents=args.contents,
+                                    clusters=args.clusters)
     for s in skipped:
         print(f"[tracker] skipping infeasible reference {s}")
     if not refs:
