@@ -101,7 +101,7 @@ def plot_curves(csv_path: Path, png: Path) -> None:
 def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
-          log=print) -> dict:
+          log=print, reset_std: float | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     device = device or device_default()
     torch.manual_seed(seed)
@@ -123,6 +123,11 @@ def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 25
             if i < len(env.fail_counts) and len(fc) == len(env.fail_counts[i]):
                 env.fail_counts[i] = np.asarray(fc, dtype=np.float64)
         log(f"[tracker] resumed from {ck_path} at iteration {start_iter} ({samples / 1e6:.2f} M samples)")
+    if reset_std is not None:
+        # exploration noise (action units); with a small std the KL-adaptive step in the mean is tiny too
+        with torch.no_grad():
+            policy.log_std.fill_(math.log(reset_std))
+        log(f"[tracker] action std reset to {reset_std}")
     (out / "config.json").write_text(json.dumps({
         "references": bank.names, "num_envs": num_envs, "seed": seed, "policy": asdict(policy_cfg),
         "ppo": asdict(ppo_cfg), "env": {k: v for k, v in asdict(env_cfg).items() if k != "policy"}}, indent=2,
@@ -183,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save-every", type=int, default=10)
     ap.add_argument("--no-preview", action="store_true", help="ablation: current reference frame only")
     ap.add_argument("--device", default=None)
+    ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
     args = ap.parse_args(argv)
     refs, skipped = load_references(args.refs, args.names, split=args.split, contents=args.contents,
                                     clusters=args.clusters)
@@ -193,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"[tracker] {len(refs)} references, {sum(r.duration for r in refs):.0f} s in total")
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
-                 PolicyConfig(use_preview=not args.no_preview), device=args.device)
+                 PolicyConfig(use_preview=not args.no_preview), device=args.device, reset_std=args.reset_std)
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
     return 0
 

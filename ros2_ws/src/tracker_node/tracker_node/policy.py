@@ -13,6 +13,7 @@ checks them against the robot table so that a joint-order or gain mismatch canno
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -109,7 +110,7 @@ class TrackerPolicy(nn.Module):
         self.mu = nn.Linear(cfg.hidden[-1], NUM_JOINTS)
         nn.init.zeros_(self.mu.bias)
         self.mu.weight.data.mul_(0.01)
-        self.log_std = nn.Parameter(torch.full((NUM_JOINTS,), -1.6))  # std 0.2 x action scale
+        self.log_std = nn.Parameter(torch.full((NUM_JOINTS,), math.log(0.5)))  # std 0.5 x action scale
         self.critic = nn.Sequential(_mlp([cfg.obs_dim, *cfg.critic_hidden]), nn.Linear(cfg.critic_hidden[-1], 1))
 
     def _split(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
