@@ -273,6 +273,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stale-abort-s", type=float, default=2.0)
     ap.add_argument("--max-wall-factor", type=float, default=20.0, help="abort after this x reference duration of wall time")
     args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
+    import torch
+
+    # One intra-op thread: a batch-1 MLP gains nothing from more, and OpenMP workers spin-waiting after each
+    # call starve the bridge and the DDS threads on a small machine (seen as 0.1-1.9 s lockstep stalls).
+    torch.set_num_threads(1)
     rclpy.init()
     node = TrackerNode(args)
     ex = MultiThreadedExecutor(num_threads=3)
