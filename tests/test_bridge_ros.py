@@ -14,6 +14,7 @@ from styleg1_bringup.graph import Graph, python_module
 from styleg1_bringup.interfaces import BRIDGE_TOPICS, TOPICS
 from styleg1_bringup.recorder import MATCHED_LINE
 from styleg1_bringup.trial import run_stand_trial
+from ros_client import Client
 
 pytestmark = pytest.mark.ros
 
@@ -116,47 +117,13 @@ def bridge_graph(tmp_path):
         yield g
 
 
-class Client:
-    """A test-side ROS node in its own context."""
-
-    def __init__(self):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.rclpy = rclpy
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("test_client", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.states = []
-
-    def spin_until(self, pred, timeout=10.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.05)
-            if pred():
-                return True
-        return False
-
-    def call(self, srv_type, name, req, timeout=10.0):
-        cli = self.node.create_client(srv_type, name)
-        assert cli.wait_for_service(timeout_sec=timeout), f"{name} not available"
-        fut = cli.call_async(req)
-        assert self.spin_until(fut.done, timeout), f"{name} did not answer"
-        return fut.result()
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.ctx)
-
-
 def test_bad_input_is_refused_and_the_bridge_keeps_serving(bridge_graph):
     from geometry_msgs.msg import Vector3
     from style_msgs.msg import JointTargets, RobotState
     from style_msgs.srv import Perturb, ResetSim
 
     c = Client()
+    c.states = []
     try:
         c.node.create_subscription(RobotState, "/g1/state", c.states.append, TOPICS["/g1/state"].qos())
         pub = c.node.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
