@@ -61,6 +61,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--log-every", type=int, default=50)
     p.add_argument("--save-every", type=int, default=500)
     p.add_argument("--val-every", type=int, default=1000)
+    p.add_argument("--export-every", type=int, default=1000, help="also write the loadable checkpoint (0: only at the end)")
     return p.parse_args(argv)
 
 
@@ -132,6 +133,23 @@ def load_frozen(out: Path, device) -> tuple[Frozen, dict, dict]:
     return fz, v, s
 
 
+def export(a, variant: Variant, den: Denoiser, cfg, index, vck: dict, sck: dict, step: int, wall_s: float,
+           vals: dict) -> Path:
+    """Write the loadable checkpoint; called at every save so an interrupted run still ships its latest weights."""
+    meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
+            "train_wall_s": wall_s, "split_sha1": index.record()["sha1"],
+            "params": count_parameters(den), "variant": asdict(variant), **vals}
+    dev = next(den.parameters()).device
+    payload = checkpoint_payload("denoiser", den.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
+                                 vae_uid=vck["uid"], style_encoder_uid=sck["uid"])
+    den.to(dev)
+    # half-precision weights keep the shipped file at ~7 MB; load_state_dict casts them back to float32
+    payload["state_dict"] = {k: (v.half() if v.is_floating_point() else v) for k, v in payload["state_dict"].items()}
+    out = a.out / variant.out_file
+    C.atomic_save(payload, out)
+    return out
+
+
 def main(argv=None) -> int:
     a = parse_args(argv)
     torch.set_num_threads(a.threads)
@@ -192,13 +210,9 @@ def main(argv=None) -> int:
         prog(step, **parts, **vals)
         if step % a.save_every == 0 or step == a.steps:
             C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0})
-    meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
-            "train_wall_s": wall0 + time.time() - t0, "split_sha1": index.record()["sha1"],
-            "params": count_parameters(den), "variant": asdict(variant), **vals}
-    payload = checkpoint_payload("denoiser", den.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
-                                 vae_uid=vck["uid"], style_encoder_uid=sck["uid"])
-    out = a.out / variant.out_file
-    C.atomic_save(payload, out)
+            if a.export_every and step % a.export_every == 0:
+                export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, vals)
+    out = export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, vals)
     print(f"[diffusion:{variant.name}] wrote {out} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 

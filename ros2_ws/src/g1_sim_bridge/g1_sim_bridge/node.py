@@ -1,8 +1,9 @@
 """ROS 2 bridge around the G1 simulator core: state out, joint targets in, reset/perturb services.
 
 Two clock modes behind one interface:
-- lockstep: every JointTargets message advances the simulation by one control period (20 ms) and the
-  new state is published; deterministic and as fast as the CPU allows.
+- lockstep: every JointTargets message that answers the latest state (header.stamp = that state's time,
+  or unstamped) advances the simulation by one control period (20 ms) and the new state is published;
+  a message answering an older state only sets the targets. Deterministic and as fast as the CPU allows.
 - realtime: a physics thread paces 1 kHz PD steps to the wall clock and publishes state at 50 Hz; the
   latest targets are applied whenever they arrive, and stale targets put the robot in a damped hold.
 rclpy executors cannot hold 1 kHz, so the physics loop is the bridge's own thread, not a ROS timer.
@@ -88,6 +89,7 @@ class G1BridgeNode(Node):
         self.tick_stats = TickStats()
         self._stop = threading.Event()
         self.crashed = False
+        self.stale_answers = 0  # lockstep commands that answered an older state (applied, not stepped)
         self._t_start_wall = time.monotonic()
         self._t_start_cpu = time.process_time()
         if args.mode == "lockstep":
@@ -119,6 +121,13 @@ class G1BridgeNode(Node):
             self.commands += 1
             self._commands_since_reset += 1
             if self.args.mode == "lockstep":
+                stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                if stamp > 0.0 and stamp < self.sim.sim_time - 1e-6:
+                    # Answers an older state (a controller's stale-state hold while our last state was in
+                    # flight, or a second answer to a re-announced state): the targets apply, but only the
+                    # answer to the latest state advances the clock, so DDS delays cannot change the motion.
+                    self.stale_answers += 1
+                    return
                 self.sim.advance(self.args.control_period)
                 self._log_events()
                 self.publish_all()
@@ -271,6 +280,7 @@ class G1BridgeNode(Node):
         wall = time.monotonic() - self._t_start_wall
         stats = {
             "mode": self.args.mode, "wall_s": wall, "sim_time_s": self.sim.sim_time,
+            "stale_answers": self.stale_answers,
             "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9),
             "commands": self.commands, "rejected": self.rejected, "ticks": self.tick_stats.summary(),
         }

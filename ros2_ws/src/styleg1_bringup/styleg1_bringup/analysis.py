@@ -1,6 +1,10 @@
 """Look at a recorded trial: base height, tilt, foot contacts and joint tracking over simulated time.
 
-    python -m styleg1_bringup.analysis runs/<trial>/bag --png runs/<trial>/trial.png
+    python -m styleg1_bringup.analysis runs/<trial>/bag --report-dir runs/<trial>/report
+
+``--report-dir`` writes what the main job writes for its own bag (summary.json with the tracker's outcome and
+FSF / A_pos / J_pos of the recorded reference and of the executed motion, trial.png, g1.mp4), from the bag
+alone: one implementation (:func:`bag_report`) serves the demo and any bag recorded later.
 """
 from __future__ import annotations
 
@@ -28,6 +32,9 @@ def trial_series(bag_dir: Path) -> dict[str, np.ndarray]:
         "t_contacts": fc.stamp, "left": fc["left"].astype(float), "right": fc["right"].astype(float),
         "t_state": st.stamp, "status": st["status"],
     }
+    ts = read_bag(bag_dir, ["/tracker/status"]).get("/tracker/status")
+    if ts is not None and len(ts):
+        out["t_tracker"], out["tracking_error"], out["tracker_mode"] = ts.stamp, ts["tracking_error"], ts["mode"]
     tg = bag["/g1/joint_targets"]
     if len(tg) and len(st):
         # target vs measured joint positions at the state that answered each command (lockstep)
@@ -67,6 +74,8 @@ def plot_trial(bag_dir: Path, png: Path) -> Path:
     ax[1].set_ylabel("contact")
     if "joint_rms_error" in s:
         ax[2].plot(s["t_state"], s["joint_rms_error"], label="RMS(q - q_target)")
+    if "tracking_error" in s:
+        ax[2].plot(s["t_tracker"], s["tracking_error"], color="tab:green", label="tracker: running mean tracking error (normalised)")
     ax[2].step(s["t_state"], s["status"] * 0.01, where="post", color="tab:red", alpha=0.6,
                label="status x0.01 (1 hold, 2 fall, 3 diverged)")
     ax[2].set_ylabel("rad")
@@ -95,12 +104,85 @@ def summarize(bag_dir: Path) -> dict:
     }
 
 
+def recorded_reference(bag_dir: Path):
+    """The last /reference in the bag as (ReferenceArrays, end-effector names), or None."""
+    from tracker_node.reference import ReferenceArrays
+
+    r = read_bag(bag_dir, ["/reference"]).get("/reference")
+    if r is None or not len(r):
+        return None
+    last = {k: v[-1] for k, v in r.fields.items()}
+    T = int(last["num_frames"])
+    if T < 2:
+        return None
+
+    def arr(name: str, width: int, default: float = 0.0) -> np.ndarray:
+        a = np.asarray(last.get(name, []), dtype=np.float64)
+        return a.reshape(T, width) if a.size == T * width else np.full((T, width), default)
+
+    ee = list(last.get("end_effector_names", []))
+    K = len(ee) or 1
+    d = {"fps": np.asarray(float(last["fps"])), "root_position": arr("root_position", 3),
+         "root_orientation": arr("root_orientation", 4), "joint_positions": arr("joint_positions", 29),
+         "joint_velocities": arr("joint_velocities", 29), "root_linear_velocity_b": arr("root_linear_velocity_b", 3),
+         "root_angular_velocity_b": arr("root_angular_velocity_b", 3), "foot_contacts": arr("foot_contacts", 2, 1.0),
+         "end_effector_positions": arr("end_effector_positions", 3 * K).reshape(T, K, 3)}
+    return ReferenceArrays.from_object(d, name=str(last.get("reference_id", ""))), ee
+
+
+def tracker_outcome(bag_dir: Path) -> dict:
+    """What the tracker reported on /tracker/status: final mode and message, mean and final tracking error."""
+    ts = read_bag(bag_dir, ["/tracker/status"]).get("/tracker/status")
+    if ts is None or not len(ts):
+        return {}
+    mode = np.asarray(ts["mode"])
+    err = np.asarray(ts["tracking_error"], dtype=np.float64)
+    names = {0: "idle", 1: "tracking", 2: "hold", 3: "stopped"}
+    tracking = mode == 1
+    return {"final_mode": names.get(int(mode[-1]), str(int(mode[-1]))), "final_message": str(ts["message"][-1]),
+            "tracking_error_final": float(err[-1]),
+            "tracking_error_mean": float(err[tracking].mean()) if tracking.any() else math.nan,
+            "hold_messages": int((mode == 2).sum()), "status_messages": len(ts)}
+
+
+def bag_report(bag_dir: Path, out_dir: Path, video: bool = True) -> dict:
+    """report.json + trial.png (+ g1.mp4) of a recorded trial, from its bag alone (the demo uses this too)."""
+    from g1_robot import FOOT_BODIES
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rep: dict = {"bag": str(bag_dir), "robot": summarize(bag_dir), "tracker": tracker_outcome(bag_dir)}
+    got = recorded_reference(bag_dir)
+    if got is not None:
+        ref, ee = got
+        rep["reference_id"] = ref.name
+        if all(b in ee for b in FOOT_BODIES):
+            feet = ref.end_effector_positions[:, [ee.index(b) for b in FOOT_BODIES]]
+            rep["reference_metrics"] = motion_metrics(ref.joint_positions, feet, ref.fps)
+    m = executed_motion(bag_dir)
+    if m.num_frames > 3:
+        rep["executed_metrics"] = motion_metrics(m.joint_positions, foot_positions(m), m.fps)
+        rep["plot"] = str(plot_trial(bag_dir, out_dir / "trial.png"))
+        if video:
+            try:
+                rep["video"] = str(render_video(m, out_dir / "g1.mp4"))
+            except Exception as e:  # noqa: BLE001 - a missing GL/ffmpeg must not lose the report
+                rep["video"] = f"not rendered: {e}"
+    (out_dir / "report.json").write_text(json.dumps(rep, indent=2, default=str))
+    return rep
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="styleg1_bringup.analysis", description=__doc__.splitlines()[0])
     ap.add_argument("bag", type=Path)
+    ap.add_argument("--report-dir", type=Path, default=None, help="write report.json, trial.png and g1.mp4 here")
+    ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--png", type=Path, default=None)
     ap.add_argument("--video", type=Path, default=None, help="MP4/GIF of the executed motion")
     args = ap.parse_args(argv)
+    if args.report_dir:
+        print(json.dumps(bag_report(args.bag, args.report_dir, not args.no_video), indent=2, default=str))
+        return 0
     summary = summarize(args.bag)
     m = executed_motion(args.bag)
     if m.num_frames > 3:
@@ -111,7 +193,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.video:
         print(f"video: {render_video(m, args.video)}")
     return 0
-
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -7,6 +7,21 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Callable
+
+Abort = Callable[[], "str | None"]
+
+
+class StageAborted(RuntimeError):
+    """The wait for a service or action was abandoned because ``abort()`` gave a reason (e.g. a node died)."""
+
+
+class _AnyDone:
+    def __init__(self, futs) -> None:
+        self.futs = futs
+
+    def done(self) -> bool:
+        return any(f.done() for f in self.futs)
 
 
 class GraphClient:
@@ -30,24 +45,50 @@ class GraphClient:
             self.ex.spin_once(timeout_sec=0.02)
 
     @staticmethod
-    def _wait(fut, timeout: float) -> bool:
+    def _wait(fut, timeout: float, abort: Abort | None = None) -> bool:
+        """True once ``fut`` is done, False on timeout; :class:`StageAborted` as soon as ``abort()`` says why.
+
+        A SIGKILLed server leaves the future pending until DDS liveliness notices (tens of seconds), so the
+        orchestrator, which knows its processes, passes ``abort`` to end the wait at once."""
         end = time.monotonic() + timeout
+        k = 0
         while not fut.done() and time.monotonic() < end:
             time.sleep(0.01)
+            k += 1
+            if abort is not None and k % 10 == 0:
+                why = abort()
+                if why:
+                    raise StageAborted(why)
         return fut.done()
 
-    def call(self, srv_type, name: str, request, timeout: float = 60.0):
-        """Call a service; raises TimeoutError with the service name when it is absent or silent."""
+    def call(self, srv_type, name: str, request, timeout: float = 60.0, abort: Abort | None = None,
+             resend_after: float | None = None):
+        """Call a service; raises TimeoutError with the service name when it is absent or silent.
+
+        ``resend_after``: for idempotent requests, send again when no answer came in that many seconds (the
+        first answer wins). A server that has just (re)started can match the request before its reply
+        writer matches us, and then the reply to the first call is lost."""
         cli = self._clients.get(name) or self.node.create_client(srv_type, name)
         self._clients[name] = cli
         if not cli.wait_for_service(timeout_sec=min(timeout, 30.0)):
             raise TimeoutError(f"service {name} is not available")
-        fut = cli.call_async(request)
-        if not self._wait(fut, timeout):
-            raise TimeoutError(f"service {name} did not answer within {timeout:.0f} s")
-        return fut.result()
+        end = time.monotonic() + timeout
+        futs = [cli.call_async(request)]
+        while True:
+            left = end - time.monotonic()
+            slice_ = left if resend_after is None else min(left, resend_after)
+            for f in futs:
+                if f.done():
+                    return f.result()
+            if slice_ <= 0:
+                raise TimeoutError(f"service {name} did not answer within {timeout:.0f} s")
+            if self._wait(_AnyDone(futs), slice_, abort):
+                return next(f for f in futs if f.done()).result()
+            if resend_after is not None and time.monotonic() < end:
+                futs.append(cli.call_async(request))
 
-    def run_action(self, action_type, name: str, goal, timeout: float = 600.0, feedback=None):
+    def run_action(self, action_type, name: str, goal, timeout: float = 600.0, feedback=None,
+                   abort: Abort | None = None):
         """Send a goal and wait for its result; resends a goal that discovery lost (no answer in 10 s)."""
         from rclpy.action import ActionClient
 
@@ -58,7 +99,7 @@ class GraphClient:
         handle = None
         for _ in range(3):
             fut = cli.send_goal_async(goal, feedback_callback=feedback)
-            if self._wait(fut, 10.0):
+            if self._wait(fut, 10.0, abort):
                 handle = fut.result()
                 break
         if handle is None:
@@ -66,7 +107,12 @@ class GraphClient:
         if not handle.accepted:
             raise RuntimeError(f"goal rejected by {name}")
         rfut = handle.get_result_async()
-        if not self._wait(rfut, timeout):
+        try:
+            done = self._wait(rfut, timeout, abort)
+        except StageAborted:
+            handle.cancel_goal_async()  # a live server stops the trial; a dead one cannot answer anyway
+            raise
+        if not done:
             raise TimeoutError(f"action {name} gave no result within {timeout:.0f} s")
         return rfut.result().result
 

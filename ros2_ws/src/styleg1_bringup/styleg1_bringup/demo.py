@@ -1,14 +1,18 @@
 """The main job: stylized motion -> G1 reference -> tracked on the simulated G1 -> rosbag2 + report.
 
-    python -m styleg1_bringup.demo [--content CLIP_OR_BVH] [--style ID_OR_BVH] [--guidance 0.5] [--seed 0]
-                                   [--realtime] [--out runs/demo-...]
+    python -m styleg1_bringup.demo [--content walk|CLIP|file.bvh] [--style proud|file.bvh] [--guidance 0.5]
+                                   [--seed 0] [--duration 0] [--realtime] [--no-video] [--out runs/demo-...]
 
 Five nodes run as separate processes over DDS (loopback): style_gen_node, retarget_node, tracker_node,
 g1_sim_bridge (lockstep by default) and the trial recorder. The run folder gets the bag, a plot, an MP4 of
 the G1 and summary.json (success, tracking error, FSF / A_pos / J_pos of the reference and of the executed
-motion, the time of every stage). A stage that cannot do its part says so in the summary and on the
-console: without a trained generator the content motion goes to the robot unstylized; without a trained
-tracking policy the tracker plays the reference back through PD. Nothing is passed off as what it is not.
+motion, the time of every stage). Content and style are library ids of the shipped generator (``walk``,
+``proud``; no data set needed), clip names of the data set, or BVH paths. A stage that cannot do its part
+says so: without a trained generator a BVH content is sent to the robot unstylized, and every stage that
+fails (a node died, a request was refused) ends the trial as failed with the reason.
+
+:class:`MainJob` keeps the graph up across trials; the fault tests kill and restart its nodes between and
+during trials.
 """
 from __future__ import annotations
 
@@ -17,145 +21,263 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from styleg1_bringup.graph import Graph, python_module
-from styleg1_bringup.interfaces import BRIDGE_TOPICS, TOPICS
+from styleg1_bringup.graph import Graph, NodeSpec, python_module
+from styleg1_bringup.interfaces import BRIDGE_TOPICS
 from styleg1_bringup.recorder import MATCHED_LINE
 
-DEFAULT_CONTENT = "dataset-2_walk_normal_004"   # a held-out (test split) walk
+DEFAULT_CONTENT = "walk"
 DEFAULT_STYLE = "proud"
+NODES = ("trial_recorder", "g1_sim_bridge", "style_gen_node", "retarget_node", "tracker_node")
+# the processes each stage cannot do without (the recorder is needed throughout: no bag, no trial)
+NEEDS = {"generate": ("style_gen_node",), "retarget": ("retarget_node",), "track": ("g1_sim_bridge", "tracker_node")}
 
 
 def data_root() -> Path:
     return Path(os.environ.get("STYLEG1_DATA", Path(__file__).resolve().parents[4].parent / "shared" / "data"))
 
 
-def resolve_clip(name_or_path: str) -> Path:
+def resolve_motion(name_or_path: str) -> str:
+    """A BVH path or a data-set clip name -> BVH path; anything else is passed on as a library id."""
     p = Path(name_or_path)
     if p.suffix.lower() == ".bvh":
-        if not p.is_file():
-            raise FileNotFoundError(f"content BVH {p} not found")
-        return p
-    hits = sorted((data_root() / "bandai_namco_motion" / "dataset").rglob(f"{name_or_path}.bvh"))
-    if not hits:
-        raise FileNotFoundError(f"no clip named {name_or_path!r} under {data_root()} (set STYLEG1_DATA)")
-    return hits[0]
+        return str(p.resolve())
+    root = data_root() / "bandai_namco_motion" / "dataset"
+    hits = sorted(root.rglob(f"{name_or_path}.bvh")) if root.is_dir() and "/" not in name_or_path else []
+    return str(hits[0]) if hits else name_or_path
+
+
+@dataclass
+class TrialOutcome:
+    success: bool
+    reason: str
+    stages: dict[str, str] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+    tracking_error: float = float("nan")
+    tracked_s: float = 0.0
+    reference: object | None = None  # style_msgs/RobotReference sent to the tracker
+
+
+class MainJob:
+    """The five-process graph of the main job, kept up across trials."""
+
+    def __init__(self, out: Path, realtime: bool = False, node_args: dict[str, list[str]] | None = None):
+        self.out = Path(out)
+        self.mode = "realtime" if realtime else "lockstep"
+        self.node_args = node_args or {}
+        self.graph = Graph(self.out / "logs")
+        self.client = None
+        self.bags: list[Path] = []
+        self.stage = "idle"  # the stage of the running trial (the fault tests kill nodes by it)
+
+    # ------------------------------------------------------------------ processes
+    def spec(self, name: str, bag: Path | None = None) -> NodeSpec:
+        extra = self.node_args.get(name, [])
+        if name == "trial_recorder":
+            return python_module(name, "styleg1_bringup.recorder", "--out", bag, "--wait-publishers",
+                                 *BRIDGE_TOPICS, *extra)
+        if name == "g1_sim_bridge":
+            return python_module(name, "g1_sim_bridge.node", "--mode", self.mode, "--stats-out",
+                                 self.out / "bridge_stats.json", *extra)
+        module = {"style_gen_node": "style_gen_node.node", "retarget_node": "retarget_node.node",
+                  "tracker_node": "tracker_node.node"}[name]
+        return python_module(name, module, *extra)
+
+    def _start_recorder(self) -> None:
+        bag = self.out / ("bag" if not self.bags else f"bag-{len(self.bags) + 1}")
+        self.bags.append(bag)
+        self.graph.start(self.spec("trial_recorder", bag))
+
+    def start(self) -> float:
+        from styleg1_bringup.client import GraphClient
+
+        t = time.monotonic()
+        self._start_recorder()
+        for name in NODES[1:]:
+            self.graph.start(self.spec(name), wait_ready=120)
+        if not self.graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 60):
+            raise RuntimeError("the recorder received nothing from the bridge")
+        self.client = GraphClient("styleg1_main_job")
+        return time.monotonic() - t
+
+    def restart(self, name: str) -> None:
+        """Restart one node (a recorder restarts into a new bag folder); the rest keep running."""
+        if name == "trial_recorder":
+            from style_msgs.srv import ResetSim
+
+            self.graph.nodes[name].stop()
+            self._start_recorder()
+            # an idle lockstep bridge is silent; after a reset it re-announces its state until commanded
+            self.client.call(ResetSim, "/g1/reset", ResetSim.Request(mode=ResetSim.Request.MODE_DEFAULT), timeout=30,
+                             resend_after=2.0)
+            if not self.graph.nodes[name].wait_for(MATCHED_LINE, 60):
+                raise RuntimeError("the restarted recorder received nothing from the bridge")
+        else:
+            self.graph.nodes[name].stop()
+            self.graph.start(self.spec(name), wait_ready=120)
+            self._ping(name)
+
+    def _ping(self, name: str) -> None:
+        """A refused request answered end to end: the restarted server's replies reach us."""
+        from style_msgs.srv import GenerateMotion, ResetSim, RetargetMotion
+
+        if name == "style_gen_node":
+            self.client.call(GenerateMotion, "/style_gen/generate", GenerateMotion.Request(), timeout=60, resend_after=2.0)
+        elif name == "retarget_node":
+            self.client.call(RetargetMotion, "/retarget/retarget", RetargetMotion.Request(), timeout=60, resend_after=2.0)
+        elif name == "g1_sim_bridge":
+            self.client.call(ResetSim, "/g1/reset", ResetSim.Request(mode=ResetSim.Request.MODE_DEFAULT), timeout=60,
+                             resend_after=2.0)
+
+    def dead(self, needed: tuple[str, ...] | None = None) -> str | None:
+        """Why a stage needing ``needed`` (+ the recorder; default: every node) cannot go on, or None."""
+        want = set(NODES if needed is None else (*needed, "trial_recorder"))
+        d = {n: c for n, c in self.graph.dead().items() if n in want}
+        return ("node(s) died: " + ", ".join(f"{n} (exit code {c})" for n, c in d.items())) if d else None
+
+    def close(self) -> dict:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        return self.graph.stop(order=["tracker_node", "g1_sim_bridge", "retarget_node", "style_gen_node",
+                                      "trial_recorder"])
+
+    def __enter__(self) -> "MainJob":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ one trial
+    def trial(self, content: str, style: str, guidance: float = 0.5, seed: int = 0, steps: int = 50,
+              duration_s: float = 0.0, track_timeout: float = 900.0) -> TrialOutcome:
+        """generate -> retarget -> track; every failure ends the trial with the stage and the reason."""
+        from style_msgs.action import TrackReference
+        from style_msgs.srv import GenerateMotion, RetargetMotion
+
+        from styleg1_bringup.client import StageAborted
+
+        o = TrialOutcome(False, "")
+        content = resolve_motion(content)
+        style = resolve_motion(style)
+
+        stage = "generate"
+
+        def abort() -> str | None:
+            return self.dead(NEEDS[stage])
+
+        try:
+            self.stage = stage
+            why = self.dead()
+            if why:
+                raise StageAborted(why)
+            t = time.monotonic()
+            req = GenerateMotion.Request(content=content, style=style, guidance_scale=float(guidance), seed=int(seed),
+                                         steps=int(steps), duration_s=float(duration_s))
+            gen = self.client.call(GenerateMotion, "/style_gen/generate", req, timeout=300, abort=abort,
+                                   resend_after=60.0)
+            o.timings["generate_s"] = time.monotonic() - t
+            if gen.success:
+                motion = gen.motion
+                o.stages["generate"] = f"ok: {gen.message}"
+            elif content.lower().endswith(".bvh") and gen.message.startswith("generator not trained"):
+                from retarget_node.convert import joints_to_human_motion
+                from retarget_node.core import load_bvh_rep103
+
+                joints, fps = load_bvh_rep103(content)
+                motion = joints_to_human_motion(joints, fps, motion_id=f"content:{Path(content).stem}",
+                                                content=Path(content).stem, style="(unstylized)")
+                o.stages["generate"] = f"NOT AVAILABLE ({gen.message}); the content motion is used unstylized"
+            else:
+                o.stages["generate"] = f"refused: {gen.message}"
+                o.reason = f"generate refused: {gen.message}"
+                return o
+            print(f"[demo] generate: {o.stages['generate']}", flush=True)
+            stage = self.stage = "retarget"
+            t = time.monotonic()
+            ret = self.client.call(RetargetMotion, "/retarget/retarget",
+                                   RetargetMotion.Request(motion=motion, publish=True), timeout=300, abort=abort,
+                                   resend_after=30.0)
+            o.timings["retarget_s"] = time.monotonic() - t
+            if not ret.success:
+                o.stages["retarget"] = f"refused: {ret.message}"
+                o.reason = f"retarget refused: {ret.message}"
+                return o
+            ref = o.reference = ret.reference
+            o.stages["retarget"] = (f"ok: {ref.num_frames} frames at {ref.fps:.0f} Hz, feasible={ref.feasibility.feasible}"
+                                    + (f" ({'; '.join(ref.feasibility.reasons)})" if not ref.feasibility.feasible else ""))
+            print(f"[demo] retarget: {o.stages['retarget']}", flush=True)
+            stage = self.stage = "track"
+            t = time.monotonic()
+            res = self.client.run_action(TrackReference, "/tracker/track",
+                                         TrackReference.Goal(reference=ref, start_frame=0, reset_to_start=True),
+                                         timeout=track_timeout, abort=abort)
+            o.timings["track_s"] = time.monotonic() - t
+            tracker_log = "\n".join(self.graph.nodes["tracker_node"].lines)
+            controller = "PD playback (no trained policy)" if "PD playback" in tracker_log else "policy"
+            o.stages["track"] = f"{'success' if res.success else 'FAILED'}: {res.reason} ({controller})"
+            print(f"[demo] track: {o.stages['track']}", flush=True)
+            o.success, o.reason = bool(res.success), res.reason
+            o.tracking_error, o.tracked_s = float(res.tracking_error), float(res.duration_s)
+        except (StageAborted, TimeoutError, RuntimeError) as e:
+            o.stages[stage] = f"FAILED: {e}"
+            o.success, o.reason = False, f"{stage}: {e}"
+            print(f"[demo] {stage}: FAILED: {e}", flush=True)
+            return o
+        finally:
+            self.stage = "idle"
+        # a trial whose recording broke is not a trial anyone can check
+        rec = self.graph.nodes["trial_recorder"]
+        if not rec.alive:
+            o.success, o.reason = False, f"trial_recorder died (exit code {rec.returncode}): the recording is incomplete"
+        return o
 
 
 def run(args: argparse.Namespace) -> dict:
-    from style_msgs.action import TrackReference
-    from style_msgs.srv import GenerateMotion, RetargetMotion
-
-    from retarget_node.convert import joints_to_human_motion
-    from retarget_node.core import load_bvh_rep103
-    from styleg1_bringup.client import GraphClient
-
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=False)
-    timings: dict[str, float] = {}
-    stages: dict[str, str] = {}
     t_all = time.monotonic()
-    clip = resolve_clip(args.content)
-    mode = "realtime" if args.realtime else "lockstep"
-    summary: dict = {"content": str(clip), "style": args.style, "guidance_scale": args.guidance, "seed": args.seed,
-                     "clock_mode": mode}
-    with Graph(out / "logs") as graph:
-        t = time.monotonic()
-        graph.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out / "bag",
-                                  "--wait-publishers", *BRIDGE_TOPICS))
-        graph.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", mode, "--stats-out",
-                                  out / "bridge_stats.json"))
-        graph.start(python_module("style_gen_node", "style_gen_node.node"), wait_ready=120)
-        graph.start(python_module("retarget_node", "retarget_node.node"), wait_ready=120)
-        graph.start(python_module("tracker_node", "tracker_node.node"), wait_ready=120)
-        if not graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 60):
-            raise RuntimeError("the recorder received nothing from the bridge")
-        timings["start_graph_s"] = time.monotonic() - t
-        with GraphClient("styleg1_demo") as client:
-            # 1. generate
-            t = time.monotonic()
-            req = GenerateMotion.Request(content=str(clip), style=args.style, guidance_scale=float(args.guidance),
-                                         seed=int(args.seed), steps=int(args.steps), duration_s=0.0)
-            gen = client.call(GenerateMotion, "/style_gen/generate", req, timeout=300)
-            timings["generate_s"] = time.monotonic() - t
-            if gen.success:
-                motion = gen.motion
-                stages["generate"] = f"ok: {gen.message}"
-            else:
-                joints, fps = load_bvh_rep103(clip)
-                motion = joints_to_human_motion(joints, fps, motion_id=f"content:{clip.stem}", content=clip.stem,
-                                                style="(unstylized)")
-                stages["generate"] = f"NOT AVAILABLE ({gen.message}); the content motion is used unstylized"
-            print(f"[demo] generate: {stages['generate']}", flush=True)
-            # 2. retarget
-            t = time.monotonic()
-            ret = client.call(RetargetMotion, "/retarget/retarget", RetargetMotion.Request(motion=motion, publish=True),
-                              timeout=300)
-            timings["retarget_s"] = time.monotonic() - t
-            if not ret.success:
-                raise RuntimeError(f"retargeting failed: {ret.message}")
-            ref = ret.reference
-            stages["retarget"] = (f"ok: {ref.num_frames} frames at {ref.fps:.0f} Hz, feasible={ref.feasibility.feasible}"
-                                  + (f" ({'; '.join(ref.feasibility.reasons)})" if not ref.feasibility.feasible else ""))
-            print(f"[demo] retarget: {stages['retarget']}", flush=True)
-            # 3. track
-            t = time.monotonic()
-            res = client.run_action(TrackReference, "/tracker/track",
-                                    TrackReference.Goal(reference=ref, start_frame=0, reset_to_start=True),
-                                    timeout=900)
-            timings["track_s"] = time.monotonic() - t
-            tracker_log = "\n".join(graph.nodes["tracker_node"].lines)
-            controller = "PD playback (no trained policy shipped)" if "PD playback" in tracker_log else "policy"
-            stages["track"] = f"{'success' if res.success else 'FAILED'}: {res.reason} ({controller})"
-            print(f"[demo] track: {stages['track']}", flush=True)
-            time.sleep(0.3)
-        codes = graph.stop(order=["tracker_node", "g1_sim_bridge", "retarget_node", "style_gen_node", "trial_recorder"])
-    summary.update({"stages": stages, "success": bool(res.success), "reason": res.reason,
-                    "tracking_error": float(res.tracking_error), "tracked_s": float(res.duration_s),
-                    "exit_codes": codes})
-    # 4. report
+    summary: dict = {"content": args.content, "style": args.style, "guidance_scale": args.guidance, "seed": args.seed,
+                     "clock_mode": "realtime" if args.realtime else "lockstep"}
+    with MainJob(out, realtime=args.realtime) as job:
+        timings = {"start_graph_s": job.start()}
+        o = job.trial(args.content, args.style, args.guidance, args.seed, args.steps, args.duration)
+        time.sleep(0.3)  # let the recorder drain what is in flight
+        summary["exit_codes"] = job.close()
+    timings.update(o.timings)
+    summary.update({"stages": o.stages, "success": o.success, "reason": o.reason, "tracking_error": o.tracking_error,
+                    "tracked_s": o.tracked_s})
     t = time.monotonic()
-    from styleg1_bringup.analysis import executed_motion, foot_positions, motion_metrics, plot_trial, render_video
-    from tracker_node.node import reference_from_msg
+    from styleg1_bringup.analysis import bag_report
 
-    r = reference_from_msg(ref)
-    ee_names = list(ref.end_effector_names)
-    from g1_robot import FOOT_BODIES
-
-    feet_ref = r.end_effector_positions[:, [ee_names.index(b) for b in FOOT_BODIES]] if all(
-        b in ee_names for b in FOOT_BODIES) else None
-    if feet_ref is not None:
-        summary["reference_metrics"] = motion_metrics(r.joint_positions, feet_ref, r.fps)
-    bridge_stats = json.loads((out / "bridge_stats.json").read_text()) if (out / "bridge_stats.json").is_file() else {}
-    m = executed_motion(out / "bag")
-    if m.num_frames > 3:
-        summary["executed_metrics"] = motion_metrics(m.joint_positions, foot_positions(m), m.fps)
-        plot_trial(out / "bag", out / "trial.png")
-        if not args.no_video:
-            try:
-                render_video(m, out / "g1.mp4")
-                summary["video"] = str(out / "g1.mp4")
-            except Exception as e:  # noqa: BLE001 - a missing GL/ffmpeg must not lose the trial
-                summary["video"] = f"not rendered: {e}"
+    rep = bag_report(out / "bag", out, video=not args.no_video)
+    for k in ("reference_metrics", "executed_metrics", "video", "plot", "robot"):
+        if k in rep:
+            summary[k] = rep[k]
     timings["report_s"] = time.monotonic() - t
     timings["total_s"] = time.monotonic() - t_all
     summary["timings"] = timings
-    summary["bridge"] = {k: bridge_stats.get(k) for k in ("mode", "sim_time_s", "commands", "rejected")}
+    bridge = out / "bridge_stats.json"
+    stats = json.loads(bridge.read_text()) if bridge.is_file() else {}
+    summary["bridge"] = {k: stats.get(k) for k in ("mode", "sim_time_s", "commands", "rejected")}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="styleg1_bringup.demo", description=__doc__.splitlines()[0])
-    ap.add_argument("--content", default=DEFAULT_CONTENT, help="clip name in the data set, or a BVH path")
-    ap.add_argument("--style", default=DEFAULT_STYLE, help="style id from the library, or a BVH exemplar path")
+    ap.add_argument("--content", default=DEFAULT_CONTENT, help="library id, data-set clip name, or BVH path")
+    ap.add_argument("--style", default=DEFAULT_STYLE, help="library style id, or a BVH exemplar path")
     ap.add_argument("--guidance", type=float, default=0.5, help="classifier-free guidance scale lambda")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=50, help="DDIM steps")
+    ap.add_argument("--duration", type=float, default=0.0, help="seconds of motion (0: the content's length, <= 10 s)")
     ap.add_argument("--realtime", action="store_true", help="bridge paced to the wall clock instead of lockstep")
     ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--strict", action="store_true", help="exit 1 when the trial fails (default: 0 once the report is written)")
     args = ap.parse_args(argv)
     args.out = args.out or Path("runs") / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     print(f"[demo] ROS domain {os.environ.get('ROS_DOMAIN_ID')}, run folder {args.out}", flush=True)
@@ -166,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         if k in summary:
             print(f"{k}: " + ", ".join(f"{n} {v:.4g}" for n, v in summary[k].items()))
     print(f"[demo] run folder: {args.out} (bag/, trial.png, g1.mp4, summary.json, logs/)")
-    return 0
+    return 1 if args.strict and not summary["success"] else 0
 
 
 if __name__ == "__main__":

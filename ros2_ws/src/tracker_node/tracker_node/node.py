@@ -24,6 +24,8 @@ from style_msgs.action import TrackReference
 from style_msgs.msg import JointTargets, RobotReference, RobotState, TrackingStatus
 from style_msgs.srv import ResetSim
 
+from builtin_interfaces.msg import Time
+
 from g1_robot import JOINT_NAMES, repo_root
 from styleg1_bringup.interfaces import READY_LINE, TOPICS
 from tracker_node.controller import Mode, TrackingController
@@ -184,13 +186,17 @@ class TrackerNode(Node):
             return False, "/g1/reset not available"
         req = ResetSim.Request(mode=ResetSim.Request.MODE_REFERENCE_FRAME, reference=ref_msg, frame=frame,
                                place_on_ground=True)
-        done = threading.Event()
-        fut = self.reset_client.call_async(req)
-        fut.add_done_callback(lambda _: done.set())
-        if not done.wait(10.0):
-            return False, "/g1/reset did not answer"
-        res = fut.result()
-        return bool(res.success), res.message
+        # resent every 3 s: a bridge that has just restarted can lose the reply to the first call
+        futs = []
+        for _ in range(4):
+            done = threading.Event()
+            fut = self.reset_client.call_async(req)
+            fut.add_done_callback(lambda _: done.set())
+            futs.append(fut)
+            if done.wait(3.0) or any(f.done() for f in futs):
+                res = next(f for f in futs if f.done()).result()
+                return bool(res.success), res.message
+        return False, "/g1/reset did not answer"
 
     def _finish(self, trial: Trial, success: bool, reason: str) -> None:
         with self.lock:
@@ -223,16 +229,22 @@ class TrackerNode(Node):
                 robot_status=int(msg.status))
             trial.frame, trial.progress, trial.error = res.frame, res.progress, res.tracking_error
             if res.command is not None and not res.done:
-                self._send(res.command)
+                self._send(res.command, t)
                 trial.frames_tracked += 1
             self._publish_status(res.mode, trial, res.reason)
             if res.done:
                 self._finish(trial, res.success, res.reason)
 
-    def _send(self, cmd) -> None:
+    @staticmethod
+    def _stamp(t: float | None) -> Time:
+        """Commands and status carry the bridge-clock time of the state they answer (lockstep: sim time)."""
+        sec, nsec = divmod(int(round((t or 0.0) * 1e9)), 1_000_000_000)
+        return Time(sec=sec, nanosec=nsec)
+
+    def _send(self, cmd, t: float | None) -> None:
         self.seq += 1
         m = JointTargets()
-        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.stamp = self._stamp(t)
         m.sequence = self.seq
         m.joint_names = list(JOINT_NAMES)
         m.positions = cmd.positions.tolist()
@@ -243,7 +255,7 @@ class TrackerNode(Node):
     def _publish_status(self, mode: Mode, trial: Trial, message: str) -> None:
         s = TrackingStatus(mode=int(mode), reference_id=trial.ref.name, frame=int(trial.frame),
                            progress=float(trial.progress), tracking_error=float(trial.error), message=message)
-        s.header.stamp = self.get_clock().now().to_msg()
+        s.header.stamp = self._stamp(trial.sim_t)
         self.pub_status.publish(s)
 
     def watchdog(self) -> None:
@@ -257,7 +269,7 @@ class TrackerNode(Node):
             if not self.stale_reported:
                 self.get_logger().warning(f"no robot state for {silent * 1e3:.0f} ms: holding with damping")
                 self.stale_reported = True
-            self._send(self.controller.hold())
+            self._send(self.controller.hold(), trial.sim_t)
             self._publish_status(Mode.HOLD, trial, f"stale state ({silent * 1e3:.0f} ms)")
             if silent > self.args.stale_abort_s:
                 self._finish(trial, False, f"stale state for {silent:.1f} s")

@@ -1,0 +1,224 @@
+"""The main job's five-process graph under faults and load (issue: main job, evaluation, faults).
+
+One graph (recorder, bridge in lockstep, style_gen_node, retarget_node, tracker_node, each its own process,
+DDS on loopback) serves the whole module:
+  * a good trial (library content and style, generate -> retarget -> track) succeeds;
+  * each node in turn is SIGKILLed while its stage runs: the trial ends as failed naming the node, the other
+    nodes stay up; the node is restarted alone and the next trial succeeds;
+  * malformed requests on every service and on the action are refused with a message, nothing else is
+    disturbed (every node alive, the next trial succeeds);
+  * 50 generate requests, 4 clients at a time: all answered, none lost, the node's RSS printed and flat;
+  * every bag written along the way opens.
+The trial uses the shipped generator, library and tracking policy.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+# a short library trial that the shipped models execute to the end (lockstep is deterministic)
+GOOD = dict(content="walk", style="proud", guidance=0.5, seed=0, steps=50, duration_s=3.0)
+
+
+def rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory):
+    from styleg1_bringup.demo import MainJob
+
+    out = tmp_path_factory.mktemp("faults")
+    with MainJob(out) as j:
+        j.start()
+        yield j
+
+
+def others_alive(job, killed: str) -> list[str]:
+    return [n for n, p in job.graph.nodes.items() if n != killed and not p.alive]
+
+
+def test_good_trial_succeeds(job):
+    o = job.trial(**GOOD)
+    assert o.success, (o.reason, o.stages)
+    assert o.reason == "completed"
+    assert o.tracked_s == pytest.approx(GOOD["duration_s"], abs=0.1)
+    print(f"\ngood trial: {o.stages} error {o.tracking_error:.4f}, timings {o.timings}")
+
+
+KILL_AT = {  # node -> (stage during which it is killed, extra request fields that make the stage long enough)
+    "style_gen_node": ("generate", dict(steps=1000)),
+    "retarget_node": ("retarget", dict(duration_s=9.0)),
+    "g1_sim_bridge": ("track", dict(duration_s=9.0)),
+    "tracker_node": ("track", dict(duration_s=9.0)),
+    "trial_recorder": ("track", dict(duration_s=9.0)),
+}
+
+
+@pytest.mark.parametrize("node", list(KILL_AT))
+def test_killing_a_node_mid_trial_fails_the_trial_and_a_restart_recovers(job, node):
+    stage, extra = KILL_AT[node]
+    req = {**GOOD, **extra}
+    box: dict = {}
+    th = threading.Thread(target=lambda: box.update(o=job.trial(**req)), daemon=True)
+    th.start()
+    end = time.monotonic() + 120
+    while job.stage != stage:
+        assert th.is_alive(), f"the trial ended before the {stage} stage: {box}"
+        assert time.monotonic() < end, f"the trial never reached the {stage} stage"
+        time.sleep(0.005)
+    if stage == "track":
+        time.sleep(0.3)  # well inside the 9 s reference (lockstep runs ~5x real time)
+    job.graph.kill(node)
+    th.join(60)
+    assert not th.is_alive(), "the trial did not end after the kill"
+    o = box["o"]
+    assert not o.success
+    assert node in o.reason, o.reason
+    assert others_alive(job, node) == [], f"other nodes died: {others_alive(job, node)}"
+    print(f"\nkilled {node} during {stage}: trial failed with '{o.reason}'")
+    t = time.monotonic()
+    job.restart(node)
+    t_restart = time.monotonic() - t
+    o2 = job.trial(**GOOD)
+    assert o2.success, (o2.reason, o2.stages)
+    print(f"restarted {node} alone in {t_restart:.1f} s; next trial: {o2.reason}, error {o2.tracking_error:.4f}")
+
+
+def test_malformed_requests_are_refused_and_nothing_else_is_disturbed(job):
+    from geometry_msgs.msg import Vector3
+    from style_msgs.action import TrackReference
+    from style_msgs.msg import HumanMotion
+    from style_msgs.srv import GenerateMotion, Perturb, ResetSim, RetargetMotion
+
+    c = job.client
+    G = GenerateMotion.Request
+    gen_cases = [
+        (G(content="", style="proud", guidance_scale=0.5), "empty"),
+        (G(content="walk", style="proud", guidance_scale=float("nan")), "finite"),
+        (G(content="walk", style="proud", guidance_scale=1e9), "out of range"),
+        (G(content="walk", style="proud", guidance_scale=0.5, steps=4_000_000_000), "out of range"),
+        (G(content="walk", style="proud", guidance_scale=0.5, duration_s=float("inf")), "duration_s"),
+        (G(content="walk", style="proud", guidance_scale=0.5, duration_s=1e6), "exceeds"),
+        (G(content="/etc/passwd.bvh", style="proud", guidance_scale=0.5), "outside the allowed roots"),
+        (G(content="../../../../etc/hostname.bvh", style="proud", guidance_scale=0.5), "outside the allowed roots"),
+        (G(content="README.md/", style="proud", guidance_scale=0.5), "not a BVH file"),
+        (G(content="walk", style="no-such-style", guidance_scale=0.5), "unknown style id"),
+        (G(content="walk", style="proud", guidance_scale=0.5, seed=-5), "seed"),
+        (G(content="x" * 100_000, style="proud", guidance_scale=0.5), "unknown content id"),
+    ]
+    for req, text in gen_cases:
+        r = c.call(GenerateMotion, "/style_gen/generate", req, timeout=60)
+        assert not r.success and text in r.message, (req.content[:40], r.message)
+
+    from style_gen_node.motion.skeleton import SMPL22_JOINT_NAMES
+
+    def motion(T: int, fill=0.1) -> HumanMotion:
+        m = HumanMotion(fps=20.0, num_frames=T, joint_names=list(SMPL22_JOINT_NAMES))
+        m.positions = [fill] * (T * 22 * 3)
+        return m
+
+    huge = motion(10)
+    huge.num_frames = 2_000_000
+    nan = motion(40, float("nan"))
+    zero_fps = motion(40)
+    zero_fps.fps = 0.0
+    for m, text in ((huge, "num_frames"), (nan, "NaN"), (zero_fps, "fps"), (motion(1), "frame")):
+        r = c.call(RetargetMotion, "/retarget/retarget", RetargetMotion.Request(motion=m, publish=True), timeout=60)
+        assert not r.success and text in r.message, r.message
+
+    req = ResetSim.Request(mode=7)
+    r = c.call(ResetSim, "/g1/reset", req, timeout=30)
+    assert not r.success and "mode" in r.message, r.message
+    req = ResetSim.Request(mode=ResetSim.Request.MODE_POSE)
+    req.root_pose.orientation.w = float("nan")
+    req.joint_positions = [0.0] * 29
+    r = c.call(ResetSim, "/g1/reset", req, timeout=30)
+    assert not r.success and "NaN" in r.message, r.message
+    for force, dur, text in ((Vector3(x=float("nan")), 0.1, "NaN"), (Vector3(x=1e12), 0.1, "too large"),
+                             (Vector3(x=10.0), 1e6, "duration")):
+        r = c.call(Perturb, "/g1/perturb", Perturb.Request(body="pelvis", force=force, duration_s=dur), timeout=30)
+        assert not r.success and text in r.message, r.message
+
+    from tracker_node.node import reference_to_msg
+    from training.tracker.synthetic import synthetic_reference
+
+    bad = reference_to_msg(synthetic_reference(1.0))
+    bad.num_frames = 1_000_000
+    res = c.run_action(TrackReference, "/tracker/track", TrackReference.Goal(reference=bad, reset_to_start=False),
+                       timeout=60)
+    assert not res.success and "bad reference" in res.reason, res.reason
+    bad = reference_to_msg(synthetic_reference(1.0))
+    bad.joint_velocities = [float("inf")] * len(bad.joint_velocities)
+    res = c.run_action(TrackReference, "/tracker/track", TrackReference.Goal(reference=bad, reset_to_start=False),
+                       timeout=60)
+    assert not res.success and "bad reference" in res.reason, res.reason
+
+    assert job.dead() is None
+    o = job.trial(**GOOD)
+    assert o.success, (o.reason, o.stages)
+    print(f"\n{len(gen_cases)} + 4 + 5 + 2 malformed requests refused with messages; the next trial: {o.reason}")
+
+
+def test_fifty_generate_requests_four_at_a_time_are_all_answered_with_flat_memory(job):
+    from style_msgs.srv import GenerateMotion
+
+    from styleg1_bringup.client import GraphClient
+
+    pid = job.graph.nodes["style_gen_node"].proc.pid
+    req = dict(content="walk", style="proud", guidance_scale=0.5, steps=10, duration_s=2.0)
+    answers: list = []
+    rss: list[tuple[int, float]] = []
+    lock = threading.Lock()
+    counter = iter(range(50))
+
+    def worker(k: int) -> None:
+        with GraphClient(f"load_client_{k}") as cl:
+            while True:
+                with lock:
+                    i = next(counter, None)
+                if i is None:
+                    return
+                r = cl.call(GenerateMotion, "/style_gen/generate", GenerateMotion.Request(seed=i, **req), timeout=120)
+                with lock:
+                    answers.append((i, r.success, r.motion.num_frames, r.message))
+                    rss.append((len(answers), rss_mb(pid)))
+
+    t0 = time.monotonic()
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(300)
+    wall = time.monotonic() - t0
+    assert sorted(i for i, *_ in answers) == list(range(50)), "requests lost"
+    assert all(ok and n == 40 for _, ok, n, _ in answers), [a for a in answers if not (a[1] and a[2] == 40)][:3]
+    r = np.array([m for _, m in rss])
+    print(f"\n50 generate requests (10 DDIM steps, 2 s), 4 clients: {wall:.1f} s, node RSS after request "
+          f"1/10/25/50: {r[0]:.1f} / {r[9]:.1f} / {r[24]:.1f} / {r[-1]:.1f} MB")
+    # flat: after warm-up (first 10 answers) the resident set grows by less than 20 MB over 40 requests
+    assert r[-1] - r[9] < 20.0, f"style_gen_node RSS grew {r[-1] - r[9]:.1f} MB over 40 requests"
+    assert job.dead() is None
+
+
+def test_every_bag_of_the_session_opens(job):
+    from styleg1_bringup.bag import read_bag
+
+    time.sleep(0.6)  # one recorder commit period
+    counts = []
+    for bag in job.bags[:-1]:  # the earlier bags' recorders were killed or stopped
+        d = read_bag(bag, ["/g1/state", "/tracker/status"])
+        counts.append((bag.name, len(d["/g1/state"]), len(d["/tracker/status"])))
+        assert len(d["/g1/state"]) > 100, bag
+    print(f"\nbags (name, /g1/state, /tracker/status messages): {counts}")
+    assert len(job.bags) >= 2

@@ -1,0 +1,286 @@
+"""Generation evaluation on the held-out test split: paper tables 2/4 (variants) and the lambda sweep.
+
+    python -m training.generator.evaluate --model-dir models/generator --actions 64 \\
+        --variants full no_contact no_smooth no_both mcm_ldm --sweep 0 0.25 0.5 0.75 1.0 \\
+        --sim-rollouts 4 --out runs/eval_generator
+
+An *action* is one (content clip, style exemplar, seed) triple drawn from the test split: the content clip
+(>= 3 s, cropped to the generator's 10 s) and an exemplar of a different style. Every variant and every
+lambda generates from the same actions and the same initial noise, so differences are the model's.
+
+Metrics (the evaluation network is trained on real motion only, see models/MODELS.md):
+  FMD  Frechet distance between eval-net embeddings of the generated set and of the real test clips
+  CRA  eval-net content accuracy against the content clip's label
+  SRA  eval-net style accuracy against the exemplar's style
+  FSF, A_pos, J_pos  on the decoded joints J(x) at 20 fps (metres per frame, paper eqs. 10-13)
+  SR   simulated success: each generated walking-type motion is retargeted to the G1 (retarget_node.core)
+       and executed by the shipped tracking policy at 1 kHz PD with randomisation and pushes
+       (training.tracker.evaluate), ``--sim-rollouts`` seeded rollouts each.
+
+Resumable: every generated set and score is cached under ``<out>/cache``; a rerun only computes what is
+missing. Writes ``<out>/report.json`` and ``<out>/report.md`` with plots.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+WALKING = ("walk", "walk-turn-left", "walk-turn-right", "walk-left", "walk-right", "walk-back")
+
+
+@dataclass(frozen=True)
+class Action:
+    content: str        # clip key
+    exemplar: str       # clip key
+    content_label: str
+    content_style: str
+    target_style: str
+    seed: int
+    frames: int
+
+
+def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frames: int = 200,
+                   split: str = "test") -> list[Action]:
+    """n actions cycling over the split's content clips (shuffled), each with an exemplar of another style."""
+    from style_gen_node.motion import dataset as D
+
+    rng = np.random.default_rng(seed)
+    clips = [c for c in index.clips(split) if index.data(c).features.shape[0] >= min_frames]
+    if not clips:
+        raise ValueError(f"no {split} clip has {min_frames} frames")
+    by_style: dict[str, list] = {}
+    for c in clips:
+        by_style.setdefault(c.style, []).append(c)
+    order = [clips[i] for i in rng.permutation(len(clips))]
+    out = []
+    for k in range(n):
+        c = order[k % len(order)]
+        styles = sorted(s for s in by_style if s != c.style)
+        s = styles[int(rng.integers(len(styles)))]
+        e = by_style[s][int(rng.integers(len(by_style[s])))]
+        out.append(Action(c.key, e.key, c.content, c.style, s, int(rng.integers(2 ** 31 - 1)),
+                          int(min(index.data(c).features.shape[0], max_frames))))
+    del D
+    return out
+
+
+def generate_set(bundle, index, actions: list[Action], guidance: float, steps: int) -> list[dict]:
+    """Raw features (T, 263) and joints (T, 22, 3, generator frame) per action; same noise per seed."""
+    import torch
+
+    out = []
+    for a in actions:
+        x = bundle.normalize(index.data(a.content).features[:a.frames])[None]
+        emb = bundle.style_embedding(bundle.normalize(index.data(a.exemplar).features))[None]
+        with torch.no_grad():
+            f, j = bundle.generate(x, emb, guidance, a.seed, steps)
+        out.append({"features": f[0].cpu().numpy().astype(np.float32), "joints": j[0].cpu().numpy().astype(np.float32)})
+    return out
+
+
+def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
+    from style_gen_node.motion import metrics as M
+
+    return {"FSF": float(np.mean([M.fsf(j, fps, "y") for j in joints])),
+            "A_pos": float(np.mean([M.a_pos(j, fps) for j in joints])),
+            "J_pos": float(np.mean([M.j_pos(j, fps) for j in joints]))}
+
+
+def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Action], real_emb: np.ndarray) -> dict:
+    from style_gen_node.motion import eval_nets as E
+
+    styles, contents = list(ck["styles"]), list(ck["contents"])
+    sc = E.generation_scores(net, feats, [styles.index(a.target_style) for a in actions],
+                             [styles.index(a.content_style) for a in actions],
+                             [contents.index(a.content_label) for a in actions])
+    return {"FMD": E.fmd(sc["embedding"], real_emb), "CRA": sc["CRA"], "SRA": sc["SRA"],
+            "SRA_content_style": sc["SRA_content_style"]}
+
+
+def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | None, rollouts: int, workdir: Path,
+             workers: int = 2) -> dict:
+    """Retarget the walking-type motions and run the offline tracker evaluation on them."""
+    from retarget_node.core import RetargetError, retarget
+    from style_gen_node.motion.bvh import generator_to_rep103
+    from training.tracker.evaluate import evaluate
+
+    workdir.mkdir(parents=True, exist_ok=True)
+    files, infeasible = [], 0
+    for i, (j, a) in enumerate(zip(joints, actions)):
+        if a.content_label not in WALKING:
+            continue
+        f = workdir / f"{i:04d}.npz"
+        if not f.is_file():
+            try:
+                ref = retarget(generator_to_rep103(j.astype(np.float64)), 20.0, reference_id=f"gen-{i:04d}")
+            except RetargetError:
+                infeasible += 1
+                continue
+            if ref.feasibility is not None and not ref.feasibility.feasible:
+                infeasible += 1
+                continue
+            ref.save(f)
+        files.append(f)
+    if not files or rollouts <= 0:
+        return {"SR": float("nan"), "tracking_error": float("nan"), "sim_motions": len(files),
+                "sim_infeasible": infeasible}
+    r = evaluate(policy, files, rollouts, workers)
+    return {"SR": r["sim_success_rate"], "tracking_error": r["tracking_error"], "sim_motions": len(files),
+            "sim_rollouts": r["rollouts"], "sim_infeasible": infeasible}
+
+
+def run_one(name: str, bundle_loader, index, actions, guidance: float, steps: int, net, ck, real_emb, cache: Path,
+            policy: Path | None, rollouts: int, workers: int) -> dict:
+    cache.mkdir(parents=True, exist_ok=True)
+    score_file = cache / f"{name}.json"
+    if score_file.is_file():
+        return json.loads(score_file.read_text())
+    gen_file = cache / f"{name}.npz"
+    t0 = time.monotonic()
+    if gen_file.is_file():
+        z = np.load(gen_file)
+        gens = [{"features": z[f"f{i}"], "joints": z[f"j{i}"]} for i in range(len(actions))]
+    else:
+        gens = generate_set(bundle_loader(), index, actions, guidance, steps)
+        np.savez_compressed(gen_file, **{f"f{i}": g["features"] for i, g in enumerate(gens)},
+                            **{f"j{i}": g["joints"] for i, g in enumerate(gens)})
+    t_gen = time.monotonic() - t0
+    res = {"name": name, "guidance": guidance, "actions": len(actions), "gen_wall_s": t_gen}
+    res.update(recognition_scores(net, ck, [g["features"] for g in gens], actions, real_emb))
+    res.update(kinematic_scores([g["joints"] for g in gens]))
+    res.update(simulate([g["joints"] for g in gens], actions, policy, rollouts, cache / f"{name}_refs", workers))
+    score_file.write_text(json.dumps(res, indent=2))
+    print(f"[evaluate] {name}: " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                                            for k, v in res.items() if k != "name"), flush=True)
+    return res
+
+
+COLS = ("FMD", "CRA", "SRA", "FSF", "A_pos", "J_pos", "SR")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        if np.isnan(v):
+            return "–"
+        return f"{v:.4f}" if abs(v) < 10 else f"{v:.1f}"
+    return str(v)
+
+
+def table(rows: list[dict], first: str) -> str:
+    head = f"| {first} | " + " | ".join(COLS) + " |\n|" + " --- |" * (len(COLS) + 1) + "\n"
+    body = ""
+    for r in rows:
+        vals = [(f"{100 * r[c]:.1f} %" if c in ("CRA", "SRA", "SR") and not np.isnan(r.get(c, np.nan)) else _fmt(r.get(c, float("nan"))))
+                for c in COLS]
+        body += f"| {r['label']} | " + " | ".join(vals) + " |\n"
+    return head + body
+
+
+def plot_sweep(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lam = [r["guidance"] for r in rows]
+    fig, ax = plt.subplots(1, 4, figsize=(14, 3.2))
+    for a, key, lab in zip(ax, ("SRA", "FSF", "A_pos", "J_pos"), ("SRA", "FSF (m/frame)", "A_pos", "J_pos")):
+        a.plot(lam, [r[key] for r in rows], "o-")
+        a.set_xlabel("guidance λ")
+        a.set_title(lab)
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="training.generator.evaluate", description=__doc__.splitlines()[0])
+    ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
+    ap.add_argument("--eval-net", type=Path, default=Path("models/eval/motion_eval_net.pt"))
+    ap.add_argument("--variants", nargs="*", default=["full", "no_contact", "no_smooth", "no_both", "mcm_ldm"])
+    ap.add_argument("--sweep", type=float, nargs="*", default=[0.0, 0.25, 0.5, 0.75, 1.0])
+    ap.add_argument("--actions", type=int, default=64)
+    ap.add_argument("--steps", type=int, default=50, help="DDIM steps")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--data", default=None)
+    ap.add_argument("--sim-rollouts", type=int, default=0, help="tracker rollouts per walking-type motion (0: no SR)")
+    ap.add_argument("--policy", type=Path, default=Path("models/tracker/walk_generalist/policy.pt"))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("runs/eval_generator"))
+    a = ap.parse_args(argv)
+    import torch
+
+    from style_gen_node.motion import eval_nets as E
+    from style_gen_node.pipeline import GeneratorBundle
+
+    from . import common as C
+    from .configs import VARIANTS
+
+    torch.set_num_threads(a.threads)
+    a.out.mkdir(parents=True, exist_ok=True)
+    cache = a.out / "cache" / f"a{a.actions}_s{a.seed}_k{a.steps}"
+    index = C.load_index(a.data, 0)
+    actions = select_actions(index, a.actions, a.seed)
+    (cache).mkdir(parents=True, exist_ok=True)
+    (cache / "actions.json").write_text(json.dumps([asdict(x) for x in actions], indent=1))
+    net, ck = E.load_eval_net(a.eval_net)
+    real = index.clips("test")
+    real_emb = E.score_clips(net, [index.data(c).features for c in real])["embedding"]
+    policy = a.policy if a.policy.is_file() else None
+    rows, sweep = [], []
+    t0 = time.monotonic()
+    # references: the real content clips themselves (what the style transfer starts from)
+    ref_row = {"name": "real_content", "guidance": float("nan"), "actions": len(actions)}
+    feats = [index.data(x.content).features[:x.frames] for x in actions]
+    from style_gen_node.motion import features as F
+
+    ref_row.update(recognition_scores(net, ck, feats, actions, real_emb))
+    ref_row.update(kinematic_scores([F.recover_from_ric(torch.as_tensor(f)).numpy() for f in feats]))
+    ref_row["label"] = "real content clip (no transfer)"
+    for v in a.variants:
+        var = VARIANTS[v]
+        f = a.model_dir / var.out_file
+        if not f.is_file():
+            print(f"[evaluate] {v}: {f} missing, skipped", flush=True)
+            continue
+        r = run_one(f"{v}_g{var.eval_guidance:g}", lambda f=f: GeneratorBundle.load(a.model_dir, f.name), index,
+                    actions, var.eval_guidance, a.steps, net, ck, real_emb, cache, policy, a.sim_rollouts, a.workers)
+        r["label"] = f"{v} (λ={var.eval_guidance:g})"
+        rows.append(r)
+    if (a.model_dir / "denoiser.pt").is_file():
+        for g in a.sweep:
+            r = run_one(f"full_g{g:g}", lambda: GeneratorBundle.load(a.model_dir), index, actions, g, a.steps, net,
+                        ck, real_emb, cache, policy, a.sim_rollouts, a.workers)
+            r["label"] = f"λ = {g:g}"
+            sweep.append(r)
+    wall = time.monotonic() - t0
+    meta = {"command": " ".join(["python -m training.generator.evaluate"] + (argv if argv is not None else sys.argv[1:])),
+            "actions": a.actions, "steps": a.steps, "seed": a.seed, "sim_rollouts": a.sim_rollouts,
+            "policy": str(policy), "wall_s": wall, "test_clips": len(real),
+            "walking_actions": sum(x.content_label in WALKING for x in actions)}
+    (a.out / "report.json").write_text(json.dumps({"meta": meta, "reference": ref_row, "variants": rows,
+                                                    "sweep": sweep}, indent=2, default=float))
+    md = ["# Generation evaluation (held-out test split)", "",
+          f"Command: `{meta['command']}`  ", f"{a.actions} actions (content clip × exemplar of another style × seed) "
+          f"from the {len(real)} test clips; {a.steps} DDIM steps; SR over the {meta['walking_actions']} walking-type "
+          f"actions × {a.sim_rollouts} rollouts (1 kHz PD, randomisation, pushes; policy `{policy}`); wall {wall:.0f} s.", "",
+          "## Variants (paper tables 2 and 4)", "", table([ref_row] + rows, "model"), "",
+          "## Guidance sweep, full model (paper table 5 / fig.)", "", table(sweep, "λ"), ""]
+    if len(sweep) >= 2:
+        plot_sweep(sweep, a.out / "sweep.png")
+        md += ["![sweep](sweep.png)", ""]
+    (a.out / "report.md").write_text("\n".join(md))
+    print("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
