@@ -167,3 +167,39 @@ def test_bad_input_is_refused_and_the_bridge_keeps_serving(bridge_graph):
         assert res.success, res.message
     finally:
         c.close()
+
+
+def test_lockstep_steps_only_on_the_answer_to_the_latest_state(bridge_graph):
+    """A command stamped with an older state's time (a controller's stale-state hold while the latest state
+    was still in flight) sets the targets but does not advance the clock: DDS delays cannot change a
+    lockstep trial."""
+    from style_msgs.msg import JointTargets, RobotState
+
+    c = Client()
+    c.states = []
+    try:
+        c.node.create_subscription(RobotState, "/g1/state", c.states.append, TOPICS["/g1/state"].qos())
+        pub = c.node.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
+        assert c.spin_until(lambda: len(c.states) > 0 and pub.get_subscription_count() > 0, 20)
+
+        def send(seq: int, stamp) -> None:
+            m = JointTargets(sequence=seq, joint_names=list(JOINT_NAMES), positions=[0.0] * NUM_JOINTS)
+            m.header.stamp = stamp
+            pub.publish(m)
+
+        send(9, c.states[-1].header.stamp)  # at t = 0 (a zero stamp reads as unstamped): one period
+        assert c.spin_until(lambda: any(s.last_target_sequence == 9 for s in c.states), 10)
+        first = max(c.states, key=lambda s: s.sim_step)
+        send(1, first.header.stamp)  # answers the latest state: one period
+        assert c.spin_until(lambda: any(s.last_target_sequence == 1 for s in c.states), 10)
+        after1 = max(s.sim_step for s in c.states)
+        assert after1 == first.sim_step + 20
+        send(2, first.header.stamp)  # answers the state before: targets only, no step, no new state
+        c.spin_until(lambda: False, 1.0)
+        assert max(s.sim_step for s in c.states) == after1
+        latest = max(c.states, key=lambda s: s.sim_step)
+        send(3, latest.header.stamp)  # answers the latest again: steps, and the state echoes sequence 3
+        assert c.spin_until(lambda: any(s.last_target_sequence == 3 for s in c.states), 10)
+        assert max(s.sim_step for s in c.states) == after1 + 20
+    finally:
+        c.close()

@@ -222,3 +222,19 @@ def test_every_bag_of_the_session_opens(job):
         assert len(d["/g1/state"]) > 100, bag
     print(f"\nbags (name, /g1/state, /tracker/status messages): {counts}")
     assert len(job.bags) >= 2
+
+
+def test_a_bag_of_the_session_gives_the_full_report(job, tmp_path):
+    """The analysis command's core (the demo's report) from a bag alone: tracker outcome, reference and
+    executed FSF / A_pos / J_pos, plot."""
+    from styleg1_bringup.analysis import bag_report
+
+    rep = bag_report(job.bags[0], tmp_path / "report", video=False)
+    assert rep["tracker"]["status_messages"] > 100 and rep["tracker"]["final_mode"] in ("idle", "stopped")
+    assert np.isfinite(rep["tracker"]["tracking_error_mean"])
+    for k in ("reference_metrics", "executed_metrics"):
+        assert rep[k]["a_pos"] > 0 and rep[k]["j_pos"] > 0 and rep[k]["fsf_m_per_frame"] >= 0, rep[k]
+    assert rep["executed_metrics"]["fps"] == pytest.approx(50.0, rel=0.01)
+    assert (tmp_path / "report" / "trial.png").stat().st_size > 10_000
+    print(f"\nreport of {job.bags[0].name}: tracker {rep['tracker']}, reference {rep['reference_metrics']}, "
+          f"executed {rep['executed_metrics']}")

@@ -23,6 +23,13 @@ SIZES = {
         "style_encoder": StyleEncoderConfig(),
         "denoiser": DenoiserConfig(),
     },
+    # v2: 25 latent tokens (one per 8 frames) x 16: the default's 8 x 32 latent for up to 200 frames decodes a
+    # walk into a near-mean pose gliding along the path (reconstruction keeps ~1 % of the foot-contact frames)
+    "v2": {
+        "vae": VAEConfig(latent_tokens=25, latent_dim=16),
+        "style_encoder": StyleEncoderConfig(),
+        "denoiser": DenoiserConfig(latent_tokens=25, latent_dim=16),
+    },
     "tiny": {  # tests and smoke runs only
         "vae": VAEConfig(d_model=32, layers=1, heads=2, ff=64, latent_tokens=4, latent_dim=8, dropout=0.0),
         "style_encoder": StyleEncoderConfig(hidden=32, blocks=1, embed_dim=16, dropout=0.0),

@@ -12,7 +12,9 @@ Metrics (the evaluation network is trained on real motion only, see models/MODEL
   FMD  Frechet distance between eval-net embeddings of the generated set and of the real test clips
   CRA  eval-net content accuracy against the content clip's label
   SRA  eval-net style accuracy against the exemplar's style
-  FSF, A_pos, J_pos  on the decoded joints J(x) at 20 fps (metres per frame, paper eqs. 10-13)
+  FSF, A_pos, J_pos  on the decoded joints J(x) at 20 fps (metres per frame, paper eqs. 10-13), each clip
+       floor-aligned first (lowest foot joint at height 0); the fraction of foot-contact frames is reported
+       beside them, since FSF only measures sliding while a foot is in contact
   SR   simulated success: each generated walking-type motion is retargeted to the G1 (retarget_node.core)
        and executed by the shipped tracking policy at 1 kHz PD with randomisation and pushes
        (training.tracker.evaluate), ``--sim-rollouts`` seeded rollouts each.
@@ -84,12 +86,26 @@ def generate_set(bundle, index, actions: list[Action], guidance: float, steps: i
     return out
 
 
+def floor_aligned(joints: np.ndarray) -> np.ndarray:
+    """Shift a clip vertically so its lowest foot joint touches y = 0: the paper's contact rule uses an
+    absolute 5 cm height, and a generated motion floating 6 cm up would otherwise have no contact frame
+    at all (FSF 0 by construction). Real and generated clips get the same treatment."""
+    from style_gen_node.motion.metrics import FEET
+
+    j = np.asarray(joints, dtype=np.float64).copy()
+    j[..., 1] -= j[:, list(FEET), 1].min()
+    return j
+
+
 def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
     from style_gen_node.motion import metrics as M
 
-    return {"FSF": float(np.mean([M.fsf(j, fps, "y") for j in joints])),
-            "A_pos": float(np.mean([M.a_pos(j, fps) for j in joints])),
-            "J_pos": float(np.mean([M.j_pos(j, fps) for j in joints]))}
+    al = [floor_aligned(j) for j in joints]
+    contact = [M.contact_frames(j[:, list(M.FEET)], "y").mean() for j in al]
+    return {"FSF": float(np.mean([M.fsf(j, fps, "y") for j in al])),
+            "A_pos": float(np.mean([M.a_pos(j, fps) for j in al])),
+            "J_pos": float(np.mean([M.j_pos(j, fps) for j in al])),
+            "contact_fraction": float(np.mean(contact))}
 
 
 def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Action], real_emb: np.ndarray) -> dict:
@@ -161,7 +177,7 @@ def run_one(name: str, bundle_loader, index, actions, guidance: float, steps: in
     return res
 
 
-COLS = ("FMD", "CRA", "SRA", "FSF", "A_pos", "J_pos", "SR")
+COLS = ("FMD", "CRA", "SRA", "FSF", "A_pos", "J_pos", "contact_fraction", "SR")
 
 
 def _fmt(v) -> str:
@@ -176,7 +192,7 @@ def table(rows: list[dict], first: str) -> str:
     head = f"| {first} | " + " | ".join(COLS) + " |\n|" + " --- |" * (len(COLS) + 1) + "\n"
     body = ""
     for r in rows:
-        vals = [(f"{100 * r[c]:.1f} %" if c in ("CRA", "SRA", "SR") and not np.isnan(r.get(c, np.nan)) else _fmt(r.get(c, float("nan"))))
+        vals = [(f"{100 * r[c]:.1f} %" if c in ("CRA", "SRA", "SR", "contact_fraction") and not np.isnan(r.get(c, np.nan)) else _fmt(r.get(c, float("nan"))))
                 for c in COLS]
         body += f"| {r['label']} | " + " | ".join(vals) + " |\n"
     return head + body

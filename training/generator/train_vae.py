@@ -43,16 +43,20 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--w-rec", type=float, default=1.0)
     p.add_argument("--w-joint", type=float, default=1.0)
     p.add_argument("--w-kl", type=float, default=1e-4)
+    p.add_argument("--w-vel", type=float, default=0.0,
+                   help="L1 on joint velocities of J(x) (m/frame): keeps stance feet still, which the "
+                        "feature loss alone smooths into gliding")
     p.add_argument("--device", default="auto")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--log-every", type=int, default=50)
     p.add_argument("--save-every", type=int, default=500)
     p.add_argument("--val-every", type=int, default=1000)
+    p.add_argument("--export-every", type=int, default=0, help="also write the loadable checkpoint (0: only at the end)")
     return p.parse_args(argv)
 
 
 def vae_loss(vae: MotionVAE, x: torch.Tensor, mask: torch.Tensor, mean: torch.Tensor, std: torch.Tensor,
-             w_rec: float = 1.0, w_joint: float = 1.0, w_kl: float = 1e-4) -> tuple[torch.Tensor, dict]:
+             w_rec: float = 1.0, w_joint: float = 1.0, w_kl: float = 1e-4, w_vel: float = 0.0) -> tuple[torch.Tensor, dict]:
     rec, mu, logvar = vae(x, mask)
     l_rec = C.masked_smooth_l1(rec, x, mask)
     j_rec = F.recover_from_ric(rec * std + mean)
@@ -60,13 +64,22 @@ def vae_loss(vae: MotionVAE, x: torch.Tensor, mask: torch.Tensor, mean: torch.Te
     l_joint = C.masked_smooth_l1(j_rec, j_ref, mask)
     l_kl = kl_divergence(mu, logvar)
     total = w_rec * l_rec + w_joint * l_joint + w_kl * l_kl
-    return total, {"loss": total.item(), "rec": l_rec.item(), "joint": l_joint.item(), "kl": l_kl.item()}
+    parts = {"rec": l_rec.item(), "joint": l_joint.item(), "kl": l_kl.item()}
+    if w_vel > 0:
+        both = (mask[:, 1:] & mask[:, :-1]).to(j_rec.dtype)
+        dv = ((j_rec[:, 1:] - j_rec[:, :-1]) - (j_ref[:, 1:] - j_ref[:, :-1])).abs().mean((-1, -2))
+        l_vel = (dv * both).sum() / both.sum().clamp_min(1.0)
+        total = total + w_vel * l_vel
+        parts["vel"] = l_vel.item()
+    return total, {"loss": total.item(), **parts}
 
 
 @torch.no_grad()
 def evaluate(vae: MotionVAE, sampler: C.WindowSampler, mean, std, device, batches: int = 4, batch: int = 32) -> dict:
     vae.eval()
-    errs, feats = [], []
+    from style_gen_node.motion import metrics as M
+
+    errs, feats, contact = [], [], []
     for i in range(batches):
         x, m = sampler.batch(10_000_000 + i, batch)
         x, m = x.to(device), m.to(device)
@@ -74,8 +87,27 @@ def evaluate(vae: MotionVAE, sampler: C.WindowSampler, mean, std, device, batche
         d = (F.recover_from_ric(rec * std + mean) - F.recover_from_ric(x * std + mean)).norm(dim=-1).mean(-1)
         errs.append((d * m).sum().item() / m.sum().item())
         feats.append(((rec - x).abs().mean(-1) * m).sum().item() / m.sum().item())
+        for k in range(x.shape[0]):  # foot-contact frames (paper rule) kept by the reconstruction
+            n = int(m[k].sum())
+            jr = F.recover_from_ric(rec[k:k + 1, :n] * std + mean)[0].cpu().numpy()
+            contact.append(M.contact_frames(jr[:, list(M.FEET)] - [0, jr[:, list(M.FEET), 1].min(), 0], "y").mean())
     vae.train()
-    return {"val_joint_err_cm": 100 * float(np.mean(errs)), "val_feat_l1": float(np.mean(feats))}
+    return {"val_joint_err_cm": 100 * float(np.mean(errs)), "val_feat_l1": float(np.mean(feats)),
+            "val_contact_frac": float(np.mean(contact))}
+
+
+def export(a, vae: MotionVAE, cfg, stats, index, step: int, wall_s: float, vals: dict) -> Path:
+    """The loadable checkpoint (a new uid each time: denoisers trained on an older export refuse to load)."""
+    meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
+            "w_joint": a.w_joint, "w_vel": a.w_vel, "w_kl": a.w_kl,
+            "train_wall_s": wall_s, "split_sha1": index.record()["sha1"],
+            "params": count_parameters(vae), **vals}
+    dev = next(vae.parameters()).device
+    payload = checkpoint_payload("vae", vae.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
+                                 stats_mean=torch.as_tensor(stats.mean), stats_std=torch.as_tensor(stats.std))
+    vae.to(dev)
+    C.atomic_save(payload, a.out / VAE_FILE)
+    return a.out / VAE_FILE
 
 
 def main(argv=None) -> int:
@@ -99,13 +131,14 @@ def main(argv=None) -> int:
     if step:
         print(f"[vae] resuming from {state} at step {step}", flush=True)
     print(f"[vae] {count_parameters(vae) / 1e6:.2f} M parameters, {len(train.x)} training clips, device {device}", flush=True)
-    log = C.CurveLog(a.state_dir / "curves.csv", ["loss", "rec", "joint", "kl", "val_joint_err_cm", "val_feat_l1"], step)
+    log = C.CurveLog(a.state_dir / "curves.csv", ["loss", "rec", "joint", "kl", "vel", "val_joint_err_cm", "val_feat_l1",
+                                                   "val_contact_frac"], step)
     prog = C.Progress("vae", a.steps, step, a.log_every)
     t0 = time.time()
     vals: dict = {}
     while step < a.steps:
         x, m = train.batch(step, a.batch)
-        loss, parts = vae_loss(vae, x.to(device), m.to(device), mean, std, a.w_rec, a.w_joint, a.w_kl)
+        loss, parts = vae_loss(vae, x.to(device), m.to(device), mean, std, a.w_rec, a.w_joint, a.w_kl, a.w_vel)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(vae.parameters(), 1.0)
@@ -118,14 +151,11 @@ def main(argv=None) -> int:
         prog(step, **parts, **vals)
         if step % a.save_every == 0 or step == a.steps:
             C.save_state(state, step, vae, opt, {"wall_s": wall0 + time.time() - t0})
+            if a.export_every and step % a.export_every == 0:
+                export(a, vae, cfg, stats, index, step, wall0 + time.time() - t0, vals)
     vals = evaluate(vae, val, mean, std, device)
-    meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
-            "train_wall_s": wall0 + time.time() - t0, "split_sha1": index.record()["sha1"],
-            "params": count_parameters(vae), **vals}
-    payload = checkpoint_payload("vae", vae.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
-                                 stats_mean=torch.as_tensor(stats.mean), stats_std=torch.as_tensor(stats.std))
-    C.atomic_save(payload, a.out / VAE_FILE)
-    print(f"[vae] wrote {a.out / VAE_FILE}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
+    out = export(a, vae, cfg, stats, index, step, wall0 + time.time() - t0, vals)
+    print(f"[vae] wrote {out}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 
 

@@ -105,29 +105,23 @@ def summarize(bag_dir: Path) -> dict:
 
 
 def recorded_reference(bag_dir: Path):
-    """The last /reference in the bag as (ReferenceArrays, end-effector names), or None."""
-    from tracker_node.reference import ReferenceArrays
+    """The last /reference in the bag as (ReferenceArrays, end-effector names), or None.
+
+    The bag row goes through the tracker's own message converter, so a reference reads the same from a bag
+    as from the wire."""
+    from types import SimpleNamespace
+
+    from tracker_node.node import reference_from_msg
 
     r = read_bag(bag_dir, ["/reference"]).get("/reference")
     if r is None or not len(r):
         return None
-    last = {k: v[-1] for k, v in r.fields.items()}
-    T = int(last["num_frames"])
-    if T < 2:
+    msg = SimpleNamespace(**{k: v[-1] for k, v in r.fields.items()})
+    try:
+        ref = reference_from_msg(msg)
+    except ValueError:
         return None
-
-    def arr(name: str, width: int, default: float = 0.0) -> np.ndarray:
-        a = np.asarray(last.get(name, []), dtype=np.float64)
-        return a.reshape(T, width) if a.size == T * width else np.full((T, width), default)
-
-    ee = list(last.get("end_effector_names", []))
-    K = len(ee) or 1
-    d = {"fps": np.asarray(float(last["fps"])), "root_position": arr("root_position", 3),
-         "root_orientation": arr("root_orientation", 4), "joint_positions": arr("joint_positions", 29),
-         "joint_velocities": arr("joint_velocities", 29), "root_linear_velocity_b": arr("root_linear_velocity_b", 3),
-         "root_angular_velocity_b": arr("root_angular_velocity_b", 3), "foot_contacts": arr("foot_contacts", 2, 1.0),
-         "end_effector_positions": arr("end_effector_positions", 3 * K).reshape(T, K, 3)}
-    return ReferenceArrays.from_object(d, name=str(last.get("reference_id", ""))), ee
+    return ref, list(msg.end_effector_names)
 
 
 def tracker_outcome(bag_dir: Path) -> dict:

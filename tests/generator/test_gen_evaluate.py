@@ -1,0 +1,55 @@
+"""The generation evaluation (training.generator.evaluate) on a tiny checkpoint set and the real test split."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import torch
+
+from training.generator import evaluate as GE
+
+
+def test_evaluation_tables_are_computed_cached_and_reported(tiny_dir, tmp_path, shared_data):
+    out = tmp_path / "eval"
+    argv = ["--model-dir", str(tiny_dir), "--actions", "6", "--variants", "full", "--sweep", "0", "1", "--steps", "2",
+            "--out", str(out), "--threads", "1", "--data", str(shared_data)]
+    assert GE.main(argv) == 0
+    rep = json.loads((out / "report.json").read_text())
+    ref, rows, sweep = rep["reference"], rep["variants"], rep["sweep"]
+    assert [r["name"] for r in rows] == ["full_g1"] and [r["guidance"] for r in sweep] == [0.0, 1.0]
+    # the real content clips are what the evaluation network was trained to recognise: their content
+    # accuracy is high, and they carry their own style, not the exemplar's
+    assert ref["CRA"] >= 0.5
+    assert ref["SRA"] <= 0.2 and ref["SRA_content_style"] >= 0.5
+    for r in rows + sweep:
+        assert 0.0 <= r["CRA"] <= 1.0 and 0.0 <= r["SRA"] <= 1.0
+        assert np.isfinite(r["FMD"]) and r["FMD"] > 0
+        assert r["FSF"] >= 0 and r["A_pos"] > 0 and r["J_pos"] > 0
+    # lambda = 1 and the variant "full" at its evaluation guidance 1 are the same actions, noise and model
+    assert rows[0]["FMD"] == sweep[1]["FMD"] and rows[0]["A_pos"] == sweep[1]["A_pos"]
+    md = (out / "report.md").read_text()
+    assert "| real content clip (no transfer) |" in md and "| λ = 0 |" in md and (out / "sweep.png").is_file()
+    # resumable: a rerun reads the cached scores instead of generating again
+    cached = sorted(p for p in (out / "cache").rglob("*.json") if p.name != "actions.json")
+    stamps = [p.stat().st_mtime_ns for p in cached]
+    assert GE.main(argv) == 0
+    assert [p.stat().st_mtime_ns for p in cached] == stamps
+
+
+def test_simulated_success_of_a_real_walk(shared_data, tmp_path):
+    """The SR column's path: a walking motion (here a real test-split clip through J(.)) is retargeted and
+    tracked by the shipped policy; a clip that is not walking-type is left out of the SR."""
+    from style_gen_node.motion import dataset as D
+    from style_gen_node.motion import features as F
+
+    index = D.MotionIndex.build(shared_data, seed=0)
+    clip = next(c for c in index.clips("test") if c.content == "walk")
+    joints = F.recover_from_ric(torch.as_tensor(index.data(clip).features[:100])).numpy()
+    a = GE.Action(clip.key, clip.key, "walk", clip.style, clip.style, 0, 100)
+    other = GE.Action(clip.key, clip.key, "bow", clip.style, clip.style, 0, 100)
+    r = GE.simulate([joints, joints], [a, other], GE.Path("models/tracker/walk_generalist/policy.pt"), 1,
+                    tmp_path / "refs", workers=1)
+    assert r["sim_motions"] == 1 and r["sim_rollouts"] == 1
+    assert 0.0 <= r["SR"] <= 1.0 and np.isfinite(r["tracking_error"])
+    assert len(list((tmp_path / "refs").glob("*.npz"))) == 1

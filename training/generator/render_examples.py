@@ -1,0 +1,60 @@
+"""Side-by-side renders (content | exemplar | result) of the shipped generator on held-out test clips.
+
+    python -m training.generator.render_examples --styles proud exhausted --out docs/media
+
+For each style: the content is a test-split walk in the ``normal`` style, the exemplar a test-split clip of
+the target style (a walk where the test split has one) (neither was seen in training), the result the full model at lambda = 1 (seed 0). Writes
+``gen_<style>.mp4`` and a still ``gen_<style>.png`` (frames 0, 1/3, 2/3 of the clip stacked).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="training.generator.render_examples", description=__doc__.splitlines()[0])
+    ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
+    ap.add_argument("--styles", nargs="+", default=["proud", "exhausted"])
+    ap.add_argument("--content", default=None, help="content clip key (default: the first normal test walk)")
+    ap.add_argument("--guidance", type=float, default=1.0)
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--out", type=Path, default=Path("docs/media"))
+    a = ap.parse_args(argv)
+    import imageio.v3 as iio
+    import torch
+
+    from style_gen_node.motion import features as F
+    from style_gen_node.motion.render import render_animation, render_frames
+    from style_gen_node.pipeline import GeneratorBundle
+
+    from . import common as C
+
+    torch.set_num_threads(2)
+    bundle = GeneratorBundle.load(a.model_dir)
+    index = C.load_index(None, 0)
+    test = index.clips("test")
+    content = index.clip(a.content) if a.content else next(c for c in test if c.content == "walk" and c.style == "normal")
+    xc = index.data(content).features[:a.frames]
+    for style in a.styles:
+        ex = sorted((c for c in test if c.style == style), key=lambda c: (c.content != "walk", c.key))[0]
+        xe = index.data(ex).features[:a.frames]
+        _, j = bundle.generate(bundle.normalize(xc)[None], bundle.style_embedding(bundle.normalize(xe))[None],
+                               a.guidance, 0, 50)
+        clips = [F.recover_from_ric(torch.as_tensor(xc)).numpy(), F.recover_from_ric(torch.as_tensor(xe)).numpy(),
+                 j[0].numpy()]
+        short = lambda k: k.replace("dataset-1_", "d1 ").replace("dataset-2_", "d2 ")  # noqa: E731
+        titles = [f"content {short(content.key)}", f"exemplar {short(ex.key)}", f"result: {style}, λ={a.guidance:g}"]
+        mp4 = render_animation(clips, a.out / f"gen_{style}.mp4", titles=titles, fps=20.0, panel_px=220)
+        frames = render_frames(clips, titles, panel_px=220)
+        still = np.concatenate([frames[int(k * (len(frames) - 1) / 3)] for k in range(3)], axis=0)
+        iio.imwrite(a.out / f"gen_{style}.png", still)
+        print(f"{style}: {mp4} ({mp4.stat().st_size / 1e3:.0f} kB), {a.out / f'gen_{style}.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
