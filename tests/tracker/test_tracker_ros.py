@@ -158,3 +158,33 @@ def test_bad_goals_are_refused(graph):
         assert res.success, res.reason
     finally:
         c.close()
+
+
+def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_data):
+    """Bridge (lockstep, 1 kHz PD) and tracker (the shipped policy) as separate processes: a test-split walk,
+    retargeted here, runs to its end without a fall."""
+    import json
+
+    from retarget_node.core import load_bvh_rep103, retarget
+    from tracker_node.node import reference_to_msg
+    from tracker_node.reference import ReferenceArrays
+
+    key = "dataset-2_walk_exhausted_001"
+    assert json.loads(open("models/eval/split.json").read())["splits"]["test"].count(key) == 1
+    bvh = next((shared_data / "bandai_namco_motion" / "dataset").rglob(f"{key}.bvh"))
+    joints, fps = load_bvh_rep103(bvh)
+    g1 = retarget(joints, fps, reference_id=f"ref-{key}")
+    assert g1.feasibility.feasible, g1.feasibility.reasons
+    ref = ReferenceArrays.from_object(g1, name=g1.reference_id)
+    with Graph(tmp_path / "logs") as g:
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
+        g.start(python_module("tracker_node", "tracker_node.node", "--controller", "policy"))
+        c = ActionClient()
+        try:
+            res = c.track(reference_to_msg(ref, list(g1.end_effector_names)), timeout=300)
+        finally:
+            c.close()
+    assert res.success, res.reason
+    assert res.reason == "completed"
+    assert res.duration_s == pytest.approx(ref.duration, abs=0.05)
+    print(f"\nshipped policy on held-out {key} ({ref.duration:.1f} s): completed, tracking error {res.tracking_error:.4f}")
