@@ -230,7 +230,9 @@ def test_a_bag_of_the_session_gives_the_full_report(job, tmp_path):
     from styleg1_bringup.analysis import bag_report
 
     rep = bag_report(job.bags[0], tmp_path / "report", video=False)
-    assert rep["tracker"]["status_messages"] > 100 and rep["tracker"]["final_mode"] in ("idle", "stopped")
+    # the first bag's recorder was killed mid-trial, so its last status may be any mode
+    assert rep["tracker"]["status_messages"] > 100
+    assert rep["tracker"]["final_mode"] in ("idle", "tracking", "hold", "stopped")
     assert np.isfinite(rep["tracker"]["tracking_error_mean"])
     for k in ("reference_metrics", "executed_metrics"):
         assert rep[k]["a_pos"] > 0 and rep[k]["j_pos"] > 0 and rep[k]["fsf_m_per_frame"] >= 0, rep[k]
