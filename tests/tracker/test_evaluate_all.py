@@ -1,0 +1,30 @@
+"""The tracker table of `make evaluate` (training.evaluate_all.tracker_table) on one synthetic reference."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from training import evaluate_all as EA
+from training.tracker.synthetic import synthetic_reference
+
+
+def test_tracker_table_rows_for_every_variant(tmp_path):
+    ref = synthetic_reference(2.0)
+    f = tmp_path / "synthetic.npz"
+    np.savez(f, **{k.name: np.asarray(getattr(ref, k.name)) for k in dataclasses.fields(ref) if k.name != "name"})
+    rows = EA.tracker_table(tmp_path / "out", [f], [f], rollouts=1, workers=1)
+    by = {r["variant"]: r for r in rows}
+    assert set(by) == {"PD playback", *EA.TRACKER_VARIANTS}
+    for name in ("PD playback", "SP-original"):  # both exist: PD needs nothing, SP-original is shipped
+        for part in ("real", "stylized"):
+            r = by[name][part]
+            assert r["rollouts"] == 1 and 0.0 <= r["sim_success_rate"] <= 1.0 and np.isfinite(r["tracking_error"])
+    missing = [n for n, p in EA.TRACKER_VARIANTS.items() if not p.is_file()]
+    assert all("not trained" in by[n]["note"] for n in missing)
+    # cached: a second call reads the stored results
+    cached = sorted((tmp_path / "out" / "cache").rglob("*.json"))
+    assert len(cached) == 4
+    stamps = [p.stat().st_mtime_ns for p in cached]
+    EA.tracker_table(tmp_path / "out", [f], [f], rollouts=1, workers=1)
+    assert [p.stat().st_mtime_ns for p in cached] == stamps
