@@ -97,6 +97,27 @@ def floor_aligned(joints: np.ndarray) -> np.ndarray:
     return j
 
 
+def per_action_kinematics(joints: list[np.ndarray], fps: float = 20.0) -> dict[str, np.ndarray]:
+    """FSF / A_pos / J_pos of each clip (floor-aligned), for paired comparisons on the same actions."""
+    from style_gen_node.motion import metrics as M
+
+    al = [floor_aligned(j) for j in joints]
+    return {"FSF": np.array([M.fsf(j, fps, "y") for j in al]), "A_pos": np.array([M.a_pos(j, fps) for j in al]),
+            "J_pos": np.array([M.j_pos(j, fps) for j in al])}
+
+
+def paired(cache: Path, a: str, b: str, n: int) -> dict | None:
+    """How often run ``a`` beats run ``b`` (lower value) on the same action, per kinematic metric."""
+    fa, fb = cache / f"{a}.npz", cache / f"{b}.npz"
+    if not (fa.is_file() and fb.is_file()):
+        return None
+    za, zb = np.load(fa), np.load(fb)
+    ka = per_action_kinematics([za[f"j{i}"] for i in range(n)])
+    kb = per_action_kinematics([zb[f"j{i}"] for i in range(n)])
+    return {k: {"lower": int((ka[k] < kb[k]).sum()), "equal": int((ka[k] == kb[k]).sum()), "of": n,
+                "mean_diff": float((ka[k] - kb[k]).mean())} for k in ka}
+
+
 def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
     from style_gen_node.motion import metrics as M
 
@@ -278,17 +299,30 @@ def main(argv: list[str] | None = None) -> int:
             r["label"] = f"λ = {g:g}"
             sweep.append(r)
     wall = time.monotonic() - t0
+    pairs = {}
+    for base in ("no_both", "no_contact", "no_smooth", "mcm_ldm"):
+        if "full" in a.variants and base in a.variants:
+            pr = paired(cache, "full_g1", f"{base}_g{VARIANTS[base].eval_guidance:g}", len(actions))
+            if pr:
+                pairs[base] = pr
     meta = {"command": " ".join(["python -m training.generator.evaluate"] + (argv if argv is not None else sys.argv[1:])),
             "actions": a.actions, "steps": a.steps, "seed": a.seed, "sim_rollouts": a.sim_rollouts,
             "policy": str(policy), "wall_s": wall, "test_clips": len(real),
             "walking_actions": sum(x.content_label in WALKING for x in actions)}
     (a.out / "report.json").write_text(json.dumps({"meta": meta, "reference": ref_row, "variants": rows,
-                                                    "sweep": sweep}, indent=2, default=float))
+                                                    "sweep": sweep, "paired": pairs}, indent=2, default=float))
     md = ["# Generation evaluation (held-out test split)", "",
           f"Command: `{meta['command']}`  ", f"{a.actions} actions (content clip × exemplar of another style × seed) "
           f"from the {len(real)} test clips; {a.steps} DDIM steps; SR over the {meta['walking_actions']} walking-type "
           f"actions × {a.sim_rollouts} rollouts (1 kHz PD, randomisation, pushes; policy `{policy}`); wall {wall:.0f} s.", "",
           "## Variants (paper tables 2 and 4)", "", table([ref_row] + rows, "model"), "",
+          "Paired, same actions and noise: on how many actions the full model is lower than the other "
+          "(FSF ties are actions where neither foot has a contact pair).", "",
+          "| full vs | FSF lower | A_pos lower | J_pos lower | mean A_pos diff | mean J_pos diff |",
+          "| --- | --- | --- | --- | --- | --- |",
+          *[f"| {b} | {p['FSF']['lower']}/{p['FSF']['of']} ({p['FSF']['equal']} ties) | {p['A_pos']['lower']}/{p['A_pos']['of']} | "
+            f"{p['J_pos']['lower']}/{p['J_pos']['of']} | {p['A_pos']['mean_diff']:+.4f} | {p['J_pos']['mean_diff']:+.4f} |"
+            for b, p in pairs.items()], "",
           "## Guidance sweep, full model (paper table 5 / fig.)", "", table(sweep, "λ"), ""]
     if len(sweep) >= 2:
         plot_sweep(sweep, a.out / "sweep.png")
