@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = tracker_table(a.out, real, stylized, a.rollouts, a.workers)
     cmd = " ".join(["python -m training.evaluate_all"] + (argv if argv is not None else sys.argv[1:]))
     md = [f"# StyleG1 evaluation report", "", f"Command: `{cmd}` (wall {time.monotonic() - t0:.0f} s on this machine).",
-          "", (a.out / "generation" / "report.md").read_text().split("\n", 2)[2].replace("](sweep.png)", "](generation/sweep.png)"), "",
+          "", (a.out / "generation" / "report.md").read_text().split("\n", 2)[2].replace("](sweep.png)", "](generation/sweep.png)").replace("Command:", "Generation step:", 1), "",
           "## Tracker (paper table 3)", "",
           f"Real: {len(real)} held-out retargeted walking references (test split: {', '.join(WALK_CONTENTS)}); "
           f"stylized: the {len(stylized)} walking-type references the full generator made above. {a.rollouts} seeded "
