@@ -282,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="policy: the checkpoint; pd: PD playback of the reference (baseline); auto: policy if present")
     ap.add_argument("--control-period", type=float, default=0.02)
     ap.add_argument("--stale-periods", type=int, default=3)
-    ap.add_argument("--stale-abort-s", type=float, default=2.0)
+    ap.add_argument("--stale-abort-s", type=float, default=5.0,
+                    help="end the trial after this long without state (a lost DDS sample is re-sent at the next "
+                         "reliable heartbeat, ~3 s; the damped hold starts after --stale-periods)")
     ap.add_argument("--max-wall-factor", type=float, default=20.0, help="abort after this x reference duration of wall time")
     args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
     import torch
