@@ -110,6 +110,20 @@ def test_a_killed_recorder_leaves_a_bag_that_repairs(tmp_path):
     assert np.allclose(np.diff(bag["/g1/state"].stamp), 0.02, atol=1e-6)
 
 
+def commanding_client():
+    """A test client that records /g1/state and publishes /g1/joint_targets, once the bridge is matched."""
+    from style_msgs.msg import JointTargets, RobotState
+
+    c = Client()
+    c.states = []
+    c.node.create_subscription(RobotState, "/g1/state", c.states.append, TOPICS["/g1/state"].qos())
+    pub = c.node.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
+    if not c.spin_until(lambda: len(c.states) > 0 and pub.get_subscription_count() > 0, 20):
+        c.close()
+        raise AssertionError("the bridge's state / target topics never matched")
+    return c, pub
+
+
 @pytest.fixture()
 def bridge_graph(tmp_path):
     with Graph(tmp_path / "logs") as g:
@@ -122,12 +136,8 @@ def test_bad_input_is_refused_and_the_bridge_keeps_serving(bridge_graph):
     from style_msgs.msg import JointTargets, RobotState
     from style_msgs.srv import Perturb, ResetSim
 
-    c = Client()
-    c.states = []
+    c, pub = commanding_client()
     try:
-        c.node.create_subscription(RobotState, "/g1/state", c.states.append, TOPICS["/g1/state"].qos())
-        pub = c.node.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
-        assert c.spin_until(lambda: len(c.states) > 0 and pub.get_subscription_count() > 0, 20)
 
         bad = [
             JointTargets(sequence=1, positions=[0.0] * 12),
@@ -175,12 +185,8 @@ def test_lockstep_steps_only_on_the_answer_to_the_latest_state(bridge_graph):
     lockstep trial."""
     from style_msgs.msg import JointTargets, RobotState
 
-    c = Client()
-    c.states = []
+    c, pub = commanding_client()
     try:
-        c.node.create_subscription(RobotState, "/g1/state", c.states.append, TOPICS["/g1/state"].qos())
-        pub = c.node.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
-        assert c.spin_until(lambda: len(c.states) > 0 and pub.get_subscription_count() > 0, 20)
 
         def send(seq: int, stamp) -> None:
             m = JointTargets(sequence=seq, joint_names=list(JOINT_NAMES), positions=[0.0] * NUM_JOINTS)
