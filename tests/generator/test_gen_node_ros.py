@@ -8,24 +8,18 @@ import pytest
 
 from styleg1_bringup.graph import Graph, python_module
 from styleg1_bringup.interfaces import TOPICS
+from ros_client import Client as RosClient
 
 pytestmark = pytest.mark.ros
 
 
-class Client:
-    """A test-side ROS node in its own context."""
+class Client(RosClient):
+    """The shared test node plus the generate service client and a /style_gen/motion recorder."""
 
     def __init__(self):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from style_msgs.srv import GenerateMotion
 
-        self.rclpy = rclpy
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("gen_test_client", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
+        super().__init__("gen_test_client")
         self.cli = self.node.create_client(GenerateMotion, "/style_gen/generate")
         self.Req = GenerateMotion.Request
         self.motions = []
@@ -36,14 +30,6 @@ class Client:
         spec = TOPICS["/style_gen/motion"]
         self.node.create_subscription(HumanMotion, spec.name, self.motions.append, spec.qos())
 
-    def spin_until(self, pred, timeout=20.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.05)
-            if pred():
-                return True
-        return False
-
     def send(self, **kw):
         assert self.cli.wait_for_service(timeout_sec=20), "/style_gen/generate not available"
         return self.cli.call_async(self.Req(**kw))
@@ -52,10 +38,6 @@ class Client:
         fut = self.send(**kw)
         assert self.spin_until(fut.done, timeout), "/style_gen/generate did not answer"
         return fut.result()
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.ctx)
 
 
 def _node(model_dir, *extra):
