@@ -3,7 +3,8 @@ SHELL := /bin/bash
 ENV := source scripts/env.sh
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help
+.PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
+	stylized-refs train-sp-stylized train-experts distill-tracker
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -37,6 +38,30 @@ references: setup
 train-tracker: setup
 	@$(ENV) && python -m training.tracker.train --refs .cache/references --split models/eval/split.json:train \
 		--contents $(WALK_CONTENTS) --out models/tracker/walk_generalist --iters 100000 --num-envs 192 --save-every 20
+
+# paper table 3 variants: generated stylized references, SP-stylized, one expert per content cluster
+# (SE-only), DAgger into one generalist (CD-generalist); each warm-starts from the walk generalist's checkpoint
+# and resumes from its own. TRACKER_ITERS more PPO / DAgger iterations per run.
+TRACKER_ITERS ?= 240
+TRACKER_INIT ?= models/tracker/walk_generalist/checkpoint.pt
+TRAIN_ARGS = --refs .cache/references --split models/eval/split.json:train --contents $(WALK_CONTENTS) \
+	--num-envs 192 --save-every 20 --threads 1 --iters $(TRACKER_ITERS) --init $(TRACKER_INIT)
+
+stylized-refs: references
+	@$(ENV) && python -m training.tracker.stylized_refs --out .cache/references_stylized
+
+train-sp-stylized: stylized-refs
+	@$(ENV) && python -m training.tracker.train $(TRAIN_ARGS) --extra-refs .cache/references_stylized \
+		--out models/tracker/sp_stylized
+
+train-experts: stylized-refs
+	@$(ENV) && for c in straight turning upper_body; do python -m training.tracker.train $(TRAIN_ARGS) \
+		--extra-refs .cache/references_stylized --clusters $$c --out models/tracker/experts/$$c || exit 1; done
+
+distill-tracker: stylized-refs
+	@$(ENV) && python -m training.tracker.distill --experts models/tracker/experts --refs .cache/references \
+		--split models/eval/split.json:train --contents $(WALK_CONTENTS) --extra-refs .cache/references_stylized \
+		--init $(TRACKER_INIT) --out models/tracker/cd_generalist --iters $(TRACKER_ITERS)
 
 evaluate-tracker: setup
 	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/walk_generalist/policy.pt --refs .cache/references \

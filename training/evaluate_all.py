@@ -23,10 +23,15 @@ from pathlib import Path
 TRACKER_VARIANTS = {  # paper table 3 name -> checkpoint (those not trained yet are listed as such)
     "SP-original": Path("models/tracker/walk_generalist/policy.pt"),
     "SP-stylized": Path("models/tracker/sp_stylized/policy.pt"),
-    "SE-only": Path("models/tracker/experts/policy.pt"),
+    "SE-only": Path("models/tracker/experts"),  # <cluster>/policy.pt, each reference tracked by its cluster's expert
     "CD-generalist": Path("models/tracker/cd_generalist/policy.pt"),
 }
 WALK_CONTENTS = ["walk", "walk-turn-left", "walk-turn-right"]
+
+
+def is_trained(ckpt: Path) -> bool:
+    """A policy file, or a folder of cluster experts with at least one ``<cluster>/policy.pt``."""
+    return ckpt.is_file() or (ckpt.is_dir() and any(ckpt.glob("*/policy.pt")))
 
 
 def real_test_refs(refs: Path, split: Path, max_refs: int) -> list[Path]:
@@ -46,7 +51,7 @@ def tracker_table(out: Path, real: list[Path], stylized: list[Path], rollouts: i
     cache = out / "cache" / f"tracker_r{rollouts}"
     cache.mkdir(parents=True, exist_ok=True)
     for name, ckpt in [("PD playback", None), *TRACKER_VARIANTS.items()]:
-        if ckpt is not None and not ckpt.is_file():
+        if ckpt is not None and not is_trained(ckpt):
             rows.append({"variant": name, "note": f"not trained ({ckpt} missing)"})
             continue
         row = {"variant": name, "checkpoint": str(ckpt) if ckpt else "-"}
@@ -74,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--refs", type=Path, default=Path(".cache/references"))
     ap.add_argument("--split", type=Path, default=Path("models/eval/split.json"))
     ap.add_argument("--max-real-refs", type=int, default=0)
+    ap.add_argument("--tracker-rollouts", type=int, default=None, help="rollouts per reference for the tracker "
+                    "table (default: --rollouts)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("reports/evaluation"))
     a = ap.parse_args(argv)
@@ -88,13 +95,14 @@ def main(argv: list[str] | None = None) -> int:
     full = [v for v in gen["variants"] if v["name"].startswith("full_")]
     stylized = sorted((a.out / "generation" / "cache").rglob(f"{full[0]['name']}_refs/*.npz")) if full else []
     real = real_test_refs(a.refs, a.split, a.max_real_refs) if a.refs.is_dir() else []
-    rows = tracker_table(a.out, real, stylized, a.rollouts, a.workers)
+    tr_rollouts = a.tracker_rollouts or a.rollouts
+    rows = tracker_table(a.out, real, stylized, tr_rollouts, a.workers)
     cmd = " ".join(["python -m training.evaluate_all"] + (argv if argv is not None else sys.argv[1:]))
     md = [f"# StyleG1 evaluation report", "", f"Command: `{cmd}` (wall {time.monotonic() - t0:.0f} s on this machine).",
           "", (a.out / "generation" / "report.md").read_text().split("\n", 2)[2].replace("](sweep.png)", "](generation/sweep.png)").replace("Command:", "Generation step:", 1), "",
           "## Tracker (paper table 3)", "",
           f"Real: {len(real)} held-out retargeted walking references (test split: {', '.join(WALK_CONTENTS)}); "
-          f"stylized: the {len(stylized)} walking-type references the full generator made above. {a.rollouts} seeded "
+          f"stylized: the {len(stylized)} walking-type references the full generator made above. {tr_rollouts} seeded "
           "rollouts per reference at 1 kHz PD with domain randomisation and velocity pushes; the same seeds for "
           "every policy.", "",
           "| variant | SR real | tracking error real | SR stylized | tracking error stylized | rollouts |",

@@ -138,6 +138,11 @@ def test_training_scripts_run_resume_and_export(tmp_path, shared_bvh):
         assert [int(r["step"]) for r in csv.DictReader(fh)] == [1, 2, 3]
     assert train_style_encoder.main(common + ["--steps", "2", "--batch", "16", "--state-dir", str(runs / "se")]) == 0
     assert train_diffusion.main(common + ["--steps", "2", "--batch", "2", "--state-dir", str(runs / "df")]) == 0
+    # resumed with paired items switched on: the checkpoint records from which step
+    assert train_diffusion.main(common + ["--steps", "3", "--batch", "2", "--state-dir", str(runs / "df"),
+                                          "--pair-prob", "1.0"]) == 0
+    meta = torch.load(out / "denoiser.pt", weights_only=True)["meta"]
+    assert meta["steps"] == 3 and meta["pair_prob"] == 1.0 and meta["pair_from_step"] == 2
     assert train_diffusion.main(common + ["--config", "mcm_ldm", "--steps", "1", "--batch", "2",
                                           "--state-dir", str(runs / "mc")]) == 0
     ck = torch.load(out / "vae.pt", weights_only=True)

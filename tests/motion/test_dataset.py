@@ -171,6 +171,29 @@ def test_style_transfer_items(small_index):
         one[0]
 
 
+def test_paired_items_take_the_content_from_another_style_of_the_same_content(small_index):
+    ds = D.StyleTransferDataset(small_index, "train", window=196, exemplar_len=60, pair_prob=1.0, seed=1)
+    by_key = {c.key: c for c in small_index.all_clips}
+    paired = 0
+    for i in range(len(ds)):
+        it = ds[i]
+        tgt, src = by_key[it["content_key"]], by_key[it["source_key"]]
+        assert int(it["source_mask"].sum()) > 0 and not it["source"][~it["source_mask"]].any()
+        assert int(it["style"]) == tgt.style_id  # the target is still the content clip in its own style
+        if ds.partners(tgt):  # every clip with a partner is paired at pair_prob 1
+            paired += 1
+            assert src.key != tgt.key and src.content == tgt.content and src.dataset == tgt.dataset
+            assert src.style_id != tgt.style_id == int(it["style"]) and int(it["source_style"]) == src.style_id
+        else:
+            assert src.key == tgt.key
+            torch.testing.assert_close(it["source"], it["content"])
+    assert paired > 0
+    plain = D.StyleTransferDataset(small_index, "train", window=196, exemplar_len=60)  # default: no pairing
+    assert all(plain[i]["source_key"] == plain[i]["content_key"] for i in range(len(plain)))
+    with pytest.raises(ValueError, match="pair_prob"):
+        D.StyleTransferDataset(small_index, "train", pair_prob=1.5)
+
+
 def test_window_dataset(small_index):
     tr = D.MotionWindowDataset(small_index, "train", window=60, samples_per_epoch=32)
     b = tr.batch(range(32))

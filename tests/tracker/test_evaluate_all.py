@@ -16,15 +16,17 @@ def test_tracker_table_rows_for_every_variant(tmp_path):
     rows = EA.tracker_table(tmp_path / "out", [f], [f], rollouts=1, workers=1)
     by = {r["variant"]: r for r in rows}
     assert set(by) == {"PD playback", *EA.TRACKER_VARIANTS}
-    for name in ("PD playback", "SP-original"):  # both exist: PD needs nothing, SP-original is shipped
+    trained = ["PD playback"] + [n for n, p in EA.TRACKER_VARIANTS.items() if EA.is_trained(p)]
+    assert "SP-original" in trained  # shipped
+    for name in trained:
         for part in ("real", "stylized"):
             r = by[name][part]
             assert r["rollouts"] == 1 and 0.0 <= r["sim_success_rate"] <= 1.0 and np.isfinite(r["tracking_error"])
-    missing = [n for n, p in EA.TRACKER_VARIANTS.items() if not p.is_file()]
+    missing = [n for n, p in EA.TRACKER_VARIANTS.items() if not EA.is_trained(p)]
     assert all("not trained" in by[n]["note"] for n in missing)
     # cached: a second call reads the stored results
     cached = sorted((tmp_path / "out" / "cache").rglob("*.json"))
-    assert len(cached) == 4
+    assert len(cached) == 2 * len(trained)
     stamps = [p.stat().st_mtime_ns for p in cached]
     EA.tracker_table(tmp_path / "out", [f], [f], rollouts=1, workers=1)
     assert [p.stat().st_mtime_ns for p in cached] == stamps

@@ -112,6 +112,62 @@ def test_training_runs_resumes_and_writes_curves(tmp_path, ref):
     assert json.loads((out / "config.json").read_text())["references"] == [ref.name]
 
 
+def test_warm_start_copies_the_weights_and_counts_from_zero(tmp_path, ref):
+    src = tmp_path / "src"
+    train([ref], src, iters=1, num_envs=8, save_every=1, log=lambda *_: None)
+    a, _ = load_policy(src / "policy.pt")
+    dst = tmp_path / "dst"
+    logs: list[str] = []
+    last = train([ref], dst, iters=1, num_envs=8, save_every=1, log=logs.append, init=src / "checkpoint.pt")
+    assert last["iteration"] == 1 and any("warm start" in m for m in logs)
+    assert json.loads((dst / "config.json").read_text())["init"] == str(src / "checkpoint.pt")
+    b, _ = load_policy(dst / "policy.pt")
+    # one PPO iteration moves the weights a little; a fresh policy would be far from the source's
+    fresh = TrackerPolicy(a.cfg)
+    da = sum((x - y).abs().sum() for x, y in zip(a.actor.parameters(), b.actor.parameters()))
+    df = sum((x - y).abs().sum() for x, y in zip(a.actor.parameters(), fresh.actor.parameters()))
+    assert da < 0.1 * df
+
+
+def test_dagger_distils_experts_into_a_student_and_resumes(tmp_path, ref):
+    from training.tracker.clusters import assign_cluster
+    from training.tracker.distill import distill, load_experts
+
+    cluster = assign_cluster(ref)
+    expert = TrackerPolicy(PolicyConfig())
+    with torch.no_grad():  # an expert with a distinct, non-zero action: the student must learn to copy it
+        expert.mu.bias.fill_(0.3)
+    save_policy(tmp_path / "experts" / cluster / "policy.pt", expert)
+    experts = load_experts(tmp_path / "experts")
+    out = tmp_path / "cd"
+    first = distill([ref], experts, out, iters=3, num_envs=8, steps=8, batch=64, updates=20, lr=3e-3,
+                    buffer=512, save_every=1, log=lambda *_: None)
+    last = distill([ref], experts, out, iters=3, num_envs=8, steps=8, batch=64, updates=20, lr=3e-3,
+                   buffer=512, save_every=1, log=lambda *_: None)
+    assert last["iteration"] == 6 and last["samples"] == 6 * 8 * 8
+    assert last["loss"] < 0.5 * first["loss"]  # it learns the experts' actions
+    student, contract = load_policy(out / "policy.pt")
+    assert contract.extra["distilled_from"] == [cluster]
+    assert len((out / "curves.csv").read_text().strip().splitlines()) == 7
+    with pytest.raises(FileNotFoundError):
+        load_experts(tmp_path / "nothing")
+
+
+def test_expert_folder_evaluation_selects_the_expert_of_the_cluster(tmp_path, ref):
+    import training.tracker.evaluate as TE
+    from training.tracker.clusters import assign_cluster
+
+    for c in ("straight", "upper_body"):
+        save_policy(tmp_path / "experts" / c / "policy.pt", TrackerPolicy(PolicyConfig()))
+    TE._init_worker(str(tmp_path / "experts"))
+    assert sorted(TE._WORKER["experts"]) == ["straight", "upper_body"]
+    want = assign_cluster(ref)
+    got = TE.controller_for(ref)
+    expected = want if want in TE._WORKER["experts"] else TE._FALLBACK[want]
+    assert got is TE._WORKER["experts"][expected]
+    TE._WORKER.pop("experts")
+
+
 def test_offline_evaluation_runs_the_node_controller_at_1khz(tmp_path, ref):
     from training.tracker.evaluate import _init_worker, rollout
 

@@ -6,7 +6,9 @@
 Needs the frozen ``<out>/vae.pt`` and ``<out>/style_encoder.pt``. Self-reconstruction training as in
 MCM-LDM: the content window (root removed) -> VAE posterior mean = content condition; its normalised
 dims 0:3 = trajectory; an exemplar window from ANOTHER clip of the same style -> frozen style encoder =
-style condition; target x0 = VAE posterior mean of the content window. Loss = MSE(eps, eps_hat)
+style condition; target x0 = VAE posterior mean of the content window. With ``--pair-prob p`` a share p of
+the items takes the content condition from the same content performed in another style (paired transfer,
+see ``StyleTransferDataset``), so the style condition carries what the content latent lacks. Loss = MSE(eps, eps_hat)
 + w_contact * L_contact + w_smooth * L_smooth, the physics terms computed on the decoded
 x0_hat = (x_t - sqrt(1 - a_t) eps_hat) / sqrt(a_t) -> frozen decoder -> de-normalise -> J(.), weighted per
 sample by alpha_bar_t (default) or 1[t < 300]. The style embedding is replaced by zeros with probability
@@ -56,6 +58,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--w-smooth", type=float, default=None)
     p.add_argument("--physics-weighting", choices=["alpha_bar", "threshold", "none"], default=None)
     p.add_argument("--p-drop", type=float, default=None)
+    p.add_argument("--pair-prob", type=float, default=0.0,
+                   help="share of training items whose content condition comes from the same content in another "
+                        "style (the dataset docstring says why); 0 = pure self-reconstruction")
     p.add_argument("--device", default="auto")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--log-every", type=int, default=50)
@@ -77,9 +82,11 @@ class Frozen:
     @torch.no_grad()
     def conditions(self, b: dict, device) -> dict:
         x, m = b["content"].to(device), b["mask"].to(device)
+        # the content condition's window: another style's take of the same content for a paired item
+        src, src_m = b.get("source", b["content"]).to(device), b.get("source_mask", b["mask"]).to(device)
         return {"x": x, "mask": m, "traj": b["traj"].to(device),
                 "z0": self.vae.encode_mean(x, m),
-                "content_latent": self.vae.encode_mean(remove_root(x, self.stats), m),
+                "content_latent": self.vae.encode_mean(remove_root(src, self.stats), src_m),
                 "style": self.enc.embed(b["exemplar"].to(device), b["exemplar_mask"].to(device))}
 
     def joints(self, x_norm: torch.Tensor) -> torch.Tensor:
@@ -165,7 +172,7 @@ def main(argv=None) -> int:
     index = C.load_index(a.data, a.seed, a.cache)
     W = fz.vae.cfg.max_frames
     train_ds = D.StyleTransferDataset(index, "train", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
-                                      target="same", seed=a.seed)
+                                      target="same", seed=a.seed, pair_prob=a.pair_prob)
     val_ds = D.StyleTransferDataset(index, "val", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
                                     target="same", exemplar_split="val", random_crop=False, seed=a.seed)
     cfg = denoiser_config(a.size, fz.vae.cfg, fz.enc.cfg.embed_dim, variant)
@@ -175,6 +182,11 @@ def main(argv=None) -> int:
     state = state_dir / "last.pt"
     step, extra = C.load_state(state, den, opt, device)
     wall0 = float(extra.get("wall_s", 0.0))
+    # the step from which items were paired (a run may switch pairing on when it resumes)
+    pair_from = extra.get("pair_from_step")
+    if a.pair_prob > 0 and pair_from is None:
+        pair_from = step
+    schedule = {"pair_prob": a.pair_prob, "pair_from_step": pair_from}
     if step:
         print(f"[diffusion:{variant.name}] resuming from {state} at step {step}", flush=True)
     print(f"[diffusion:{variant.name}] {count_parameters(den) / 1e6:.2f} M parameters, fusion {cfg.fusion}, "
@@ -209,10 +221,10 @@ def main(argv=None) -> int:
             log.add(step, wall0 + time.time() - t0, **parts, **vals)
         prog(step, **parts, **vals)
         if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0})
+            C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0, **schedule})
             if a.export_every and step % a.export_every == 0:
-                export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, vals)
-    out = export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, vals)
+                export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})
+    out = export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})
     print(f"[diffusion:{variant.name}] wrote {out} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 

@@ -5,7 +5,9 @@
 
 Each rollout uses the deployed controller (`tracker_node.controller`, the node's own code) against
 `G1Sim` with capsule feet at 1 kHz, a seeded domain-randomisation draw and velocity pushes every 1-3 s.
-Success = the reference ran to its end with no fall, no divergence and no safety stop. Prints
+Success = the reference ran to its end with no fall, no divergence and no safety stop. ``--policy`` may
+also be a folder of cluster experts (``<cluster>/policy.pt``, paper table 3's SE-only): each reference is then
+tracked by the expert of its cluster (`training.tracker.clusters`), i.e. with oracle expert selection. Prints
 `sim_success_rate` and `tracking_error` and writes a JSON with every rollout.
 """
 from __future__ import annotations
@@ -38,14 +40,39 @@ def _init_worker(policy_path: str | None) -> None:
 
     torch.set_num_threads(1)
     _WORKER["sim"] = G1Sim()
-    _WORKER["controller"] = TrackingController.from_checkpoint(Path(policy_path) if policy_path else None)
+    if policy_path and Path(policy_path).is_dir():
+        _WORKER["experts"] = {p.parent.name: TrackingController.from_checkpoint(p)
+                              for p in sorted(Path(policy_path).glob("*/policy.pt"))}
+        if not _WORKER["experts"]:
+            raise FileNotFoundError(f"{policy_path}: no <cluster>/policy.pt")
+    else:
+        _WORKER.pop("experts", None)
+        _WORKER["controller"] = TrackingController.from_checkpoint(Path(policy_path) if policy_path else None)
+
+
+# a cluster without an expert (the data has no circle walks) is tracked by the nearest one
+_FALLBACK = {"circle": "turning", "turning": "straight", "upper_body": "straight", "straight": "turning"}
+
+
+def controller_for(ref):
+    if "experts" not in _WORKER:
+        return _WORKER["controller"]
+    from training.tracker.clusters import assign_cluster
+
+    ex, c = _WORKER["experts"], assign_cluster(ref)
+    for _ in range(len(_FALLBACK)):
+        if c in ex:
+            return ex[c]
+        c = _FALLBACK[c]
+    return next(iter(ex.values()))
 
 
 def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
     from tracker_node.reference import ReferenceArrays
 
-    sim, ctl = _WORKER["sim"], _WORKER["controller"]
+    sim = _WORKER["sim"]
     ref = ReferenceArrays.load(Path(ref_path))
+    ctl = controller_for(ref)
     rng = np.random.default_rng(seed)
     if cfg.randomize:
         sim.randomize(seed)

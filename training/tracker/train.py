@@ -101,7 +101,7 @@ def plot_curves(csv_path: Path, png: Path) -> None:
 def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
-          log=print, reset_std: float | None = None) -> dict:
+          log=print, reset_std: float | None = None, init: Path | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     device = device or device_default()
     torch.manual_seed(seed)
@@ -123,6 +123,15 @@ def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 25
             if i < len(env.fail_counts) and len(fc) == len(env.fail_counts[i]):
                 env.fail_counts[i] = np.asarray(fc, dtype=np.float64)
         log(f"[tracker] resumed from {ck_path} at iteration {start_iter} ({samples / 1e6:.2f} M samples)")
+    elif init is not None:
+        # warm start (an expert or a variant fine-tuned from another run's policy): weights, normaliser and
+        # that run's adaptive learning rate; iterations and samples count from zero in this run
+        blob = torch.load(init, map_location=device, weights_only=True)
+        policy.load_state_dict(blob["policy"] if "policy" in blob else blob["state_dict"])
+        ppo.lr = float(blob.get("lr", 1e-4))
+        for g in ppo.opt.param_groups:
+            g["lr"] = ppo.lr
+        log(f"[tracker] warm start from {init} (its iteration {blob.get('iteration', '?')}), lr {ppo.lr:.1e}")
     if reset_std is not None:
         # exploration noise (action units); with a small std the KL-adaptive step in the mean is tiny too
         with torch.no_grad():
@@ -130,7 +139,8 @@ def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 25
         log(f"[tracker] action std reset to {reset_std}")
     (out / "config.json").write_text(json.dumps({
         "references": bank.names, "num_envs": num_envs, "seed": seed, "policy": asdict(policy_cfg),
-        "ppo": asdict(ppo_cfg), "env": {k: v for k, v in asdict(env_cfg).items() if k != "policy"}}, indent=2,
+        "ppo": asdict(ppo_cfg), "env": {k: v for k, v in asdict(env_cfg).items() if k != "policy"},
+        "init": str(init) if init else None}, indent=2,
         default=str))
     csv_path = out / "curves.csv"
     writer = None
@@ -189,9 +199,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-preview", action="store_true", help="ablation: current reference frame only")
     ap.add_argument("--device", default=None)
     ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
+    ap.add_argument("--init", type=Path, default=None,
+                    help="warm start from another run's checkpoint.pt / policy.pt when --out has no checkpoint")
+    ap.add_argument("--extra-refs", type=Path, nargs="*", default=[],
+                    help="more reference folders used whole (no split filter), e.g. generated stylized references")
     args = ap.parse_args(argv)
     refs, skipped = load_references(args.refs, args.names, split=args.split, contents=args.contents,
                                     clusters=args.clusters)
+    if args.extra_refs:
+        more, sk = load_references(args.extra_refs, clusters=args.clusters)
+        print(f"[tracker] + {len(more)} references from {[str(p) for p in args.extra_refs]}")
+        refs, skipped = refs + more, skipped + sk
     for s in skipped:
         print(f"[tracker] skipping infeasible reference {s}")
     if not refs:
@@ -199,7 +217,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"[tracker] {len(refs)} references, {sum(r.duration for r in refs):.0f} s in total")
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
-                 PolicyConfig(use_preview=not args.no_preview), device=args.device, reset_std=args.reset_std)
+                 PolicyConfig(use_preview=not args.no_preview), device=args.device, reset_std=args.reset_std,
+                 init=args.init)
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
     return 0
 

@@ -448,6 +448,16 @@ class StyleTransferDataset(Dataset):
       clip's own style id; ``content_label``: content id (:data:`CONTENTS`); ``dataset`` 0/1;
       ``content_key`` / ``exemplar_key`` (str).
 
+    * ``source`` (W, 263) and ``source_mask``: the window the *content condition* is encoded from.
+      It is the content window itself, except for a *paired* item (probability ``pair_prob``,
+      training with ``target='same'``): then it is a window of another clip of the same content
+      label and data set performed in a different style (``source_key``, ``source_style``).
+      Self-reconstruction alone lets the denoiser copy the content latent, which already holds
+      the target's style, and ignore the style condition (measured: SRA flat in the guidance
+      scale); a paired item can only be reconstructed by taking the style from the exemplar.
+      The Bandai-Namco sets record every content in every style, so such pairs exist, though
+      not frame-aligned (the target's own trajectory is the trajectory condition).
+
     ``target='same'`` makes the target style the content clip's own style (self-reconstruction
     training with an exemplar from another take/clip of that style); ``'random'`` draws a target
     style uniformly from the styles other than the content's (transfer evaluation).
@@ -460,9 +470,12 @@ class StyleTransferDataset(Dataset):
     def __init__(self, index: MotionIndex, split: str = "train", window: int = 196, exemplar_len: int = 60,
                  stats: F.FeatureStats | None = None, target: str = "same", random_crop: bool | None = None,
                  exemplar_split: str | None = None, exemplar_min_len: int = 30, min_len: int = 16,
-                 seed: int = 0) -> None:
+                 seed: int = 0, pair_prob: float = 0.0) -> None:
         if target not in ("same", "random"):
             raise ValueError(f"target must be 'same' or 'random', got {target!r}")
+        if not 0.0 <= pair_prob <= 1.0:
+            raise ValueError(f"pair_prob must be in [0, 1], got {pair_prob}")
+        self.pair_prob = float(pair_prob)
         self.index = index
         self.split = split
         self.window = int(window)
@@ -484,6 +497,13 @@ class StyleTransferDataset(Dataset):
                     pool[c.style_id].append(c)
             self._pools[part] = pool
         self._norm: dict[str, np.ndarray] = {}
+        self._partners: dict[tuple[str, str], list[Clip]] = defaultdict(list)
+        for c in self.clips:
+            self._partners[(c.dataset, c.content)].append(c)
+
+    def partners(self, clip: Clip) -> list[Clip]:
+        """Clips of the same content label and data set in another style (candidates for a paired item)."""
+        return [c for c in self._partners[(clip.dataset, clip.content)] if c.style_id != clip.style_id]
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -524,6 +544,15 @@ class StyleTransferDataset(Dataset):
         E = min(ex.shape[0], self.exemplar_len)
         es = int(rng.integers(0, ex.shape[0] - E + 1)) if self.random_crop else (ex.shape[0] - E) // 2
         exemplar, ex_mask = _crop(ex, es, E, self.exemplar_len)
+        source, source_mask, src_clip = content, mask, clip
+        if self.pair_prob > 0 and self.target == "same" and rng.random() < self.pair_prob:
+            cands = self.partners(clip)
+            if cands:
+                src_clip = cands[int(rng.integers(len(cands)))]
+                xs = self._normed(src_clip)
+                Ls = min(xs.shape[0], self.window)
+                ss = int(rng.integers(0, xs.shape[0] - Ls + 1)) if self.random_crop else 0
+                source, source_mask = _crop(xs, ss, Ls, self.window)
         return {
             "content": torch.from_numpy(content),
             "mask": torch.from_numpy(mask),
@@ -538,6 +567,10 @@ class StyleTransferDataset(Dataset):
             "content_key": clip.key,
             "exemplar_key": ex_clip.key,
             "exemplar_split": part,
+            "source": torch.from_numpy(source),
+            "source_mask": torch.from_numpy(source_mask),
+            "source_style": torch.tensor(src_clip.style_id, dtype=torch.int64),
+            "source_key": src_clip.key,
         }
 
 

@@ -1,0 +1,206 @@
+"""DAgger: distil the cluster experts into one generalist that needs no expert selection (paper section 4.2).
+
+    python -m training.tracker.distill --experts models/tracker/experts --refs .cache/references \\
+        --split models/eval/split.json:train --contents walk walk-turn-left walk-turn-right walk-back walk-left \\
+        walk-right --extra-refs .cache/references_stylized --out models/tracker/cd_generalist --iters 300
+
+Each iteration rolls the training env (`training.tracker.env`, the same physics, pushes and randomisation
+as PPO) for ``--steps`` control steps. Every environment's reference belongs to one cluster
+(`training.tracker.clusters`); that cluster's expert labels every visited observation with its action
+(deterministic mean). With probability beta (decaying from ``--beta0``) an environment executes the
+expert's action for the whole iteration, otherwise the student's: the student learns on the states its
+own mistakes lead to, which is the point of DAgger over behaviour cloning. Labelled samples go into an
+aggregated buffer (the most recent ``--buffer`` samples) and the student regresses the expert actions
+(MSE on the action mean). Resumable from ``<out>/checkpoint.pt``; writes ``policy.pt`` (the deployable
+policy with its contract), ``curves.csv`` and ``curves.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from training.tracker.clusters import assign_cluster
+from training.tracker.env import EnvConfig, TrackingEnv
+from training.tracker.train import load_references
+from tracker_node.policy import TrackerPolicy, load_policy, save_policy
+from tracker_node.reference import ReferenceBank
+
+
+def load_experts(folder: Path) -> dict[str, TrackerPolicy]:
+    """``<folder>/<cluster>/policy.pt`` for each cluster that has one."""
+    experts = {}
+    for p in sorted(folder.glob("*/policy.pt")):
+        experts[p.parent.name], _ = load_policy(p)
+    if not experts:
+        raise FileNotFoundError(f"no expert policies under {folder} (expected <cluster>/policy.pt)")
+    return experts
+
+
+def plot(csv_path: Path, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(open(csv_path)))
+    if not rows:
+        return
+    x = [float(r["samples"]) / 1e6 for r in rows]
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.3))
+    for a, key, title in zip(ax, ("loss", "episode_len", "beta"), ("action MSE to experts", "episode length [steps]",
+                                                                   "beta (expert executes)")):
+        a.plot(x, [float(r[key]) for r in rows])
+        a.set_title(title)
+        a.set_xlabel("samples [M]")
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+
+
+def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_envs: int = 192, steps: int = 24,
+            init: Path | None = None, beta0: float = 0.5, beta_decay: float = 0.99, buffer: int = 60000,
+            batch: int = 1024, updates: int = 8, lr: float = 1e-4, seed: int = 0, save_every: int = 10,
+            log=print) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(seed)
+    torch.set_num_threads(1)
+    clusters = [assign_cluster(r) for r in refs]
+    keep = [i for i, c in enumerate(clusters) if c in experts]
+    if len(keep) < len(refs):
+        log(f"[distill] {len(refs) - len(keep)} references of clusters without an expert left out")
+    refs, clusters = [refs[i] for i in keep], [clusters[i] for i in keep]
+    names = sorted(experts)
+    ref_cluster = np.array([names.index(c) for c in clusters])
+    pcfg = next(iter(experts.values())).cfg
+    bank = ReferenceBank(refs)
+    env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=1, seed=seed, policy=pcfg))
+    student = TrackerPolicy(pcfg)
+    opt = torch.optim.Adam(student.parameters(), lr=lr)
+    rng = np.random.default_rng(seed)
+    it0, samples = 0, 0
+    ck_path = out / "checkpoint.pt"
+    if ck_path.is_file():
+        ck = torch.load(ck_path, weights_only=True)
+        student.load_state_dict(ck["policy"])
+        opt.load_state_dict(ck["optimizer"])
+        it0, samples = int(ck["iteration"]), int(ck["samples"])
+        log(f"[distill] resumed from {ck_path} at iteration {it0}")
+    elif init is not None:
+        blob = torch.load(init, weights_only=True)
+        student.load_state_dict(blob["policy"] if "policy" in blob else blob["state_dict"])
+        log(f"[distill] student warm start from {init}")
+    (out / "config.json").write_text(json.dumps({
+        "experts": {c: int((ref_cluster == names.index(c)).sum()) for c in names}, "references": bank.names,
+        "num_envs": num_envs, "steps": steps, "init": str(init) if init else None, "beta0": beta0,
+        "beta_decay": beta_decay, "buffer": buffer, "batch": batch, "updates": updates, "lr": lr, "seed": seed},
+        indent=2))
+    obs_dim = pcfg.obs_dim
+    buf_obs = np.zeros((buffer, obs_dim), np.float32)
+    buf_act = np.zeros((buffer, 29), np.float32)
+    filled, head = 0, 0
+    csv_path = out / "curves.csv"
+    new = not csv_path.is_file()
+    fh = open(csv_path, "a", newline="")
+    writer = csv.DictWriter(fh, fieldnames=["iteration", "samples", "beta", "loss", "episode_len", "terminated",
+                                            "episodes", "steps_per_s"])
+    if new:
+        writer.writeheader()
+    obs = env.observe()
+    last: dict = {}
+    for it in range(it0, it0 + iters):
+        t0 = time.monotonic()
+        beta = beta0 * beta_decay ** it
+        use_expert = rng.random(env.n) < beta
+        lens, n_term = [], 0
+        for _ in range(steps):
+            o = torch.as_tensor(obs)
+            student.norm.update(o)
+            with torch.no_grad():
+                a_s = student.actor_mean(o).numpy()
+                a_e = np.empty_like(a_s)
+                cl = ref_cluster[env.ref_idx]
+                for k, c in enumerate(names):
+                    ids = np.where(cl == k)[0]
+                    if len(ids):
+                        a_e[ids] = experts[c].actor_mean(o[ids]).numpy()
+            idx = (head + np.arange(env.n)) % buffer
+            buf_obs[idx], buf_act[idx] = obs, a_e
+            head = (head + env.n) % buffer
+            filled = min(buffer, filled + env.n)
+            act = np.where(use_expert[:, None], a_e, a_s)
+            obs, _, _, _, info = env.step(act)
+            lens += info["episode_len"].tolist()
+            n_term += int(info["terminated"].sum())
+        t1 = time.monotonic()
+        samples += steps * env.n
+        losses = []
+        for _ in range(updates):
+            ix = rng.integers(0, filled, batch)
+            pred = student.actor_mean(torch.as_tensor(buf_obs[ix]))
+            loss = torch.mean((pred - torch.as_tensor(buf_act[ix])) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
+            opt.step()
+            losses.append(loss.item())
+        row = {"iteration": it + 1, "samples": samples, "beta": beta, "loss": float(np.mean(losses)),
+               "episode_len": float(np.mean(lens)) if lens else float("nan"), "terminated": n_term,
+               "episodes": len(lens), "steps_per_s": steps * env.n / (t1 - t0)}
+        writer.writerow(row)
+        fh.flush()
+        last = row
+        log(f"[distill] it {it + 1}/{it0 + iters} samples {samples / 1e6:.2f}M beta {beta:.3f} loss {row['loss']:.4f} "
+            f"ep_len {row['episode_len']:.0f} term {n_term} sps {row['steps_per_s']:.0f}")
+        if (it + 1) % save_every == 0 or it + 1 == it0 + iters:
+            torch.save({"policy": student.state_dict(), "optimizer": opt.state_dict(), "iteration": it + 1,
+                        "samples": samples}, ck_path)
+            save_policy(out / "policy.pt", student, extra={"iteration": it + 1, "samples": samples,
+                                                           "distilled_from": names, "references": bank.names})
+            plot(csv_path, out / "curves.png")
+    fh.close()
+    return last
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="training.tracker.distill", description=__doc__.splitlines()[0])
+    ap.add_argument("--experts", type=Path, required=True, help="folder with <cluster>/policy.pt")
+    ap.add_argument("--refs", type=Path, nargs="+", required=True)
+    ap.add_argument("--split", default=None)
+    ap.add_argument("--contents", nargs="*", default=None)
+    ap.add_argument("--extra-refs", type=Path, nargs="*", default=[])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--init", type=Path, default=None, help="student warm start (checkpoint.pt / policy.pt)")
+    ap.add_argument("--iters", type=int, default=300)
+    ap.add_argument("--num-envs", type=int, default=192)
+    ap.add_argument("--steps", type=int, default=24)
+    ap.add_argument("--beta0", type=float, default=0.5)
+    ap.add_argument("--beta-decay", type=float, default=0.99)
+    ap.add_argument("--buffer", type=int, default=60000)
+    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--save-every", type=int, default=10)
+    a = ap.parse_args(argv)
+    refs, skipped = load_references(a.refs, split=a.split, contents=a.contents)
+    if a.extra_refs:
+        refs += load_references(a.extra_refs)[0]
+    if not refs:
+        print("[distill] no references", file=sys.stderr)
+        return 2
+    experts = load_experts(a.experts)
+    print(f"[distill] {len(refs)} references, experts {sorted(experts)}")
+    last = distill(refs, experts, a.out, a.iters, a.num_envs, a.steps, a.init, a.beta0, a.beta_decay, a.buffer,
+                   lr=a.lr, seed=a.seed, save_every=a.save_every)
+    print(json.dumps(last))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,92 @@
+"""Generated stylized G1 references for tracker training (paper section 4.2: "trained with both human motion
+data and generated stylized trajectories").
+
+    python -m training.tracker.stylized_refs --out .cache/references_stylized --per-clip 1
+
+For every walking-type clip of the training split (the contents the walking tracker trains on), ``--per-clip``
+times: an exemplar of another style drawn from the training split, a guidance scale drawn from ``--guidance``,
+the shipped generator (``models/generator``), then the same retargeter as the node (``retarget_node.core``).
+Infeasible results are skipped and counted. Deterministic in ``--seed``; existing files are kept, so an
+interrupted run continues. Writes ``<out>/manifest.json`` (content clip, exemplar, style, lambda per file).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+WALKING = ("walk", "walk-turn-left", "walk-turn-right", "walk-left", "walk-right", "walk-back")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="training.tracker.stylized_refs", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path(".cache/references_stylized"))
+    ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
+    ap.add_argument("--data", default=None)
+    ap.add_argument("--split", default="train")
+    ap.add_argument("--per-clip", type=int, default=1)
+    ap.add_argument("--guidance", type=float, nargs="+", default=[0.5, 0.75, 1.0])
+    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--max-frames", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1)
+    a = ap.parse_args(argv)
+    import torch
+
+    from retarget_node.core import RetargetError, retarget
+    from style_gen_node.motion.bvh import generator_to_rep103
+    from style_gen_node.pipeline import GeneratorBundle
+    from training.generator import common as C
+
+    torch.set_num_threads(a.threads)
+    a.out.mkdir(parents=True, exist_ok=True)
+    index = C.load_index(a.data, 0)
+    bundle = GeneratorBundle.load(a.model_dir)
+    clips = [c for c in index.clips(a.split) if c.content in WALKING and index.data(c).features.shape[0] >= 60]
+    pool = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60]
+    rng = np.random.default_rng(a.seed)
+    manifest_path = a.out / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
+    made = kept = infeasible = 0
+    t0 = time.monotonic()
+    for ci, c in enumerate(clips):
+        for k in range(a.per_clip):
+            others = [e for e in pool if e.style != c.style]
+            ex = others[int(rng.integers(len(others)))]
+            lam = float(a.guidance[int(rng.integers(len(a.guidance)))])
+            seed = int(rng.integers(2 ** 31 - 1))
+            name = f"gen-{c.key}-{ex.style}-g{lam:g}-{k}"
+            f = a.out / f"{name}.npz"
+            if f.is_file():
+                kept += 1
+                continue
+            x = bundle.normalize(index.data(c).features[:a.max_frames])[None]
+            emb = bundle.style_embedding(bundle.normalize(index.data(ex).features))[None]
+            with torch.no_grad():
+                _, j = bundle.generate(x, emb, lam, seed, a.steps)
+            try:
+                ref = retarget(generator_to_rep103(j[0].numpy().astype(np.float64)), 20.0, reference_id=name)
+            except RetargetError as e:
+                infeasible += 1
+                print(f"[stylized_refs] {name}: {e}", flush=True)
+                continue
+            if ref.feasibility is not None and not ref.feasibility.feasible:
+                infeasible += 1
+                continue
+            ref.save(f)
+            manifest[name] = {"content": c.key, "exemplar": ex.key, "style": ex.style, "guidance": lam, "seed": seed}
+            made += 1
+        if (ci + 1) % 20 == 0 or ci + 1 == len(clips):
+            print(f"[stylized_refs] {ci + 1}/{len(clips)} clips: {made} new, {kept} kept, {infeasible} infeasible "
+                  f"({time.monotonic() - t0:.0f} s)", flush=True)
+            manifest_path.write_text(json.dumps(manifest, indent=1))
+    manifest_path.write_text(json.dumps(manifest, indent=1))
+    print(f"[stylized_refs] done: {made} new, {kept} kept, {infeasible} infeasible -> {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
