@@ -53,3 +53,16 @@ def test_simulated_success_of_a_real_walk(shared_data, tmp_path):
     assert r["sim_motions"] == 1 and r["sim_rollouts"] == 1
     assert 0.0 <= r["SR"] <= 1.0 and np.isfinite(r["tracking_error"])
     assert len(list((tmp_path / "refs").glob("*.npz"))) == 1
+
+
+def test_vae_ceiling_of_the_shipped_vae(shared_data, capsys):
+    """The shipped VAE loses style (the evaluation network recognises it far less often in reconstructions):
+    the bound on the generator's SRA that the models card states."""
+    from training.generator import vae_ceiling
+
+    assert vae_ceiling.main(["--data", str(shared_data), "--threads", "1"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    real, rec = out["real"], out["vae_reconstruction"]
+    assert out["clips"] >= 50
+    assert real["style_accuracy"] > 0.8 and real["content_accuracy"] > 0.7
+    assert 0.15 < rec["style_accuracy"] < real["style_accuracy"] - 0.3
