@@ -66,3 +66,26 @@ def test_vae_ceiling_of_the_shipped_vae(shared_data, capsys):
     assert out["clips"] >= 50
     assert real["style_accuracy"] > 0.8 and real["content_accuracy"] > 0.7
     assert 0.15 < rec["style_accuracy"] < real["style_accuracy"] - 0.3
+
+
+def test_paired_fsf_is_also_compared_where_both_clips_have_contacts(tmp_path):
+    """A clip that never touches the floor has FSF 0 by construction; the paired table says so."""
+    from style_gen_node.motion.metrics import FEET
+
+    T = 40
+    rng = np.random.default_rng(0)
+    base = rng.normal(0, 0.01, (T, 22, 3)).astype(np.float32) + np.array([0, 1.0, 0], np.float32)
+    planted = base.copy()
+    planted[:, list(FEET)] = np.array([0.1, 0.0, 0.0], np.float32)  # on the floor, still: contact pairs, no sliding
+    sliding = planted.copy()
+    sliding[:, list(FEET), 0] += np.linspace(0, 0.3, T)[:, None]  # on the floor, 7.7 mm per frame
+    hovering = planted.copy()  # stamping, every other frame 30 cm up: contact frames but no contact pair
+    hovering[:, list(FEET), 1] = np.where(np.arange(T)[:, None] % 2 == 0, 0.0, 0.3)
+    a = {"j0": planted, "j1": planted}
+    b = {"j0": sliding, "j1": hovering}
+    np.savez(tmp_path / "a.npz", **a)
+    np.savez(tmp_path / "b.npz", **b)
+    p = GE.paired(tmp_path, "a", "b", 2)["FSF"]
+    assert p["both_defined"] == 1  # action 1: the hovering clip has no contact pair
+    assert p["lower_defined"] == 1 and p["mean_a_defined"] < p["mean_b_defined"]
+    assert p["lower"] == 1 and p["equal"] == 1  # action 1: both 0

@@ -102,8 +102,10 @@ def per_action_kinematics(joints: list[np.ndarray], fps: float = 20.0) -> dict[s
     from style_gen_node.motion import metrics as M
 
     al = [floor_aligned(j) for j in joints]
-    return {"FSF": np.array([M.fsf(j, fps, "y") for j in al]), "A_pos": np.array([M.a_pos(j, fps) for j in al]),
-            "J_pos": np.array([M.j_pos(j, fps) for j in al])}
+    fsf = [M.foot_sliding_factor(j, fps, "y") for j in al]
+    return {"FSF": np.array([r.fsf for r in fsf]), "A_pos": np.array([M.a_pos(j, fps) for j in al]),
+            "J_pos": np.array([M.j_pos(j, fps) for j in al]),
+            "contact_pairs": np.array([sum(r.pairs) for r in fsf])}
 
 
 def paired(cache: Path, a: str, b: str, n: int) -> dict | None:
@@ -114,8 +116,16 @@ def paired(cache: Path, a: str, b: str, n: int) -> dict | None:
     za, zb = np.load(fa), np.load(fb)
     ka = per_action_kinematics([za[f"j{i}"] for i in range(n)])
     kb = per_action_kinematics([zb[f"j{i}"] for i in range(n)])
-    return {k: {"lower": int((ka[k] < kb[k]).sum()), "equal": int((ka[k] == kb[k]).sum()), "of": n,
-                "mean_diff": float((ka[k] - kb[k]).mean())} for k in ka}
+    out = {k: {"lower": int((ka[k] < kb[k]).sum()), "equal": int((ka[k] == kb[k]).sum()), "of": n,
+               "mean_diff": float((ka[k] - kb[k]).mean())} for k in ("FSF", "A_pos", "J_pos")}
+    # FSF is 0 by construction for a clip without a foot-contact pair (nothing can slide), so its mean over
+    # all actions rewards a model for losing contacts; compare it where both clips have contact pairs too
+    both = (ka["contact_pairs"] > 0) & (kb["contact_pairs"] > 0)
+    out["FSF"].update({"both_defined": int(both.sum()),
+                       "mean_a_defined": float(ka["FSF"][both].mean()) if both.any() else float("nan"),
+                       "mean_b_defined": float(kb["FSF"][both].mean()) if both.any() else float("nan"),
+                       "lower_defined": int((ka["FSF"][both] < kb["FSF"][both]).sum())})
+    return out
 
 
 def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
@@ -318,9 +328,11 @@ def main(argv: list[str] | None = None) -> int:
           "## Variants (paper tables 2 and 4)", "", table([ref_row] + rows, "model"), "",
           "Paired, same actions and noise: on how many actions the full model is lower than the other "
           "(FSF ties are actions where neither foot has a contact pair).", "",
-          "| full vs | FSF lower | A_pos lower | J_pos lower | mean A_pos diff | mean J_pos diff |",
-          "| --- | --- | --- | --- | --- | --- |",
-          *[f"| {b} | {p['FSF']['lower']}/{p['FSF']['of']} ({p['FSF']['equal']} ties) | {p['A_pos']['lower']}/{p['A_pos']['of']} | "
+          "| full vs | FSF lower | FSF where both have contact pairs (full / other, lower) | A_pos lower | J_pos lower | mean A_pos diff | mean J_pos diff |",
+          "| --- | --- | --- | --- | --- | --- | --- |",
+          *[f"| {b} | {p['FSF']['lower']}/{p['FSF']['of']} ({p['FSF']['equal']} ties) | "
+            f"{p['FSF']['mean_a_defined']:.4f} / {p['FSF']['mean_b_defined']:.4f} on {p['FSF']['both_defined']} actions, "
+            f"lower on {p['FSF']['lower_defined']} | {p['A_pos']['lower']}/{p['A_pos']['of']} | "
             f"{p['J_pos']['lower']}/{p['J_pos']['of']} | {p['A_pos']['mean_diff']:+.4f} | {p['J_pos']['mean_diff']:+.4f} |"
             for b, p in pairs.items()], "",
           "## Guidance sweep, full model (paper table 5 / fig.)", "", table(sweep, "λ"), ""]
