@@ -28,7 +28,7 @@ import torch
 
 from training.tracker.clusters import assign_cluster
 from training.tracker.env import EnvConfig, TrackingEnv
-from training.tracker.train import load_references
+from training.tracker.train import load_references, plot_panels
 from tracker_node.policy import TrackerPolicy, load_policy, save_policy
 from tracker_node.reference import ReferenceBank
 
@@ -44,25 +44,8 @@ def load_experts(folder: Path) -> dict[str, TrackerPolicy]:
 
 
 def plot(csv_path: Path, png: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = list(csv.DictReader(open(csv_path)))
-    if not rows:
-        return
-    x = [float(r["samples"]) / 1e6 for r in rows]
-    fig, ax = plt.subplots(1, 3, figsize=(12, 3.3))
-    for a, key, title in zip(ax, ("loss", "episode_len", "beta"), ("action MSE to experts", "episode length [steps]",
-                                                                   "beta (expert executes)")):
-        a.plot(x, [float(r[key]) for r in rows])
-        a.set_title(title)
-        a.set_xlabel("samples [M]")
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
+    plot_panels(csv_path, png, [("action MSE to experts", ["loss"]), ("episode length [steps]", ["episode_len"]),
+                                ("beta (expert executes)", ["beta"])])
 
 
 def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_envs: int = 192, steps: int = 24,

@@ -71,7 +71,8 @@ def device_default() -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def plot_curves(csv_path: Path, png: Path) -> None:
+def plot_panels(csv_path: Path, png: Path, panels: list[tuple[str, list[str]]]) -> None:
+    """One panel per (title, csv columns) against samples; a legend where a panel has several columns."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -81,21 +82,24 @@ def plot_curves(csv_path: Path, png: Path) -> None:
     if not rows:
         return
     x = [float(r["samples"]) / 1e6 for r in rows]
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.5))
-    ax[0].plot(x, [float(r["reward"]) for r in rows])
-    ax[0].set_title("mean step reward")
-    ax[1].plot(x, [float(r["episode_len"]) for r in rows])
-    ax[1].set_title("episode length [steps]")
-    for k in ("r_joint_pos", "r_root_pose", "r_end_effector", "r_root_vel"):
-        ax[2].plot(x, [float(r[k]) for r in rows], label=k[2:])
-    ax[2].legend(fontsize=7)
-    ax[2].set_title("reward terms (exp kernels)")
-    for a in ax:
+    fig, ax = plt.subplots(1, len(panels), figsize=(4.3 * len(panels), 3.5))
+    for a, (title, keys) in zip(np.atleast_1d(ax), panels):
+        for k in keys:
+            a.plot(x, [float(r[k]) for r in rows], label=k.removeprefix("r_"))
+        if len(keys) > 1:
+            a.legend(fontsize=7)
+        a.set_title(title)
         a.set_xlabel("samples [M]")
         a.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(png, dpi=90)
     plt.close(fig)
+
+
+def plot_curves(csv_path: Path, png: Path) -> None:
+    plot_panels(csv_path, png, [("mean step reward", ["reward"]), ("episode length [steps]", ["episode_len"]),
+                                ("reward terms (exp kernels)", ["r_joint_pos", "r_root_pose", "r_end_effector",
+                                                                "r_root_vel"])])
 
 
 def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
