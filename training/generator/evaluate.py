@@ -150,11 +150,24 @@ def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Act
             "SRA_content_style": sc["SRA_content_style"]}
 
 
+def to_g1_reference(joints: np.ndarray, name: str):
+    """Generated joints (T, 22, 3, generator frame, 20 fps) -> the node's G1 reference, or None when the
+    retargeter or its feasibility check rejects the motion."""
+    from retarget_node.core import RetargetError, retarget
+    from style_gen_node.motion.bvh import generator_to_rep103
+
+    try:
+        ref = retarget(generator_to_rep103(np.asarray(joints, dtype=np.float64)), 20.0, reference_id=name)
+    except RetargetError:
+        return None
+    if ref.feasibility is not None and not ref.feasibility.feasible:
+        return None
+    return ref
+
+
 def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | None, rollouts: int, workdir: Path,
              workers: int = 2) -> dict:
     """Retarget the walking-type motions and run the offline tracker evaluation on them."""
-    from retarget_node.core import RetargetError, retarget
-    from style_gen_node.motion.bvh import generator_to_rep103
     from training.tracker.evaluate import evaluate
 
     workdir.mkdir(parents=True, exist_ok=True)
@@ -164,12 +177,8 @@ def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | Non
             continue
         f = workdir / f"{i:04d}.npz"
         if not f.is_file():
-            try:
-                ref = retarget(generator_to_rep103(j.astype(np.float64)), 20.0, reference_id=f"gen-{i:04d}")
-            except RetargetError:
-                infeasible += 1
-                continue
-            if ref.feasibility is not None and not ref.feasibility.feasible:
+            ref = to_g1_reference(j, f"gen-{i:04d}")
+            if ref is None:
                 infeasible += 1
                 continue
             ref.save(f)

@@ -33,19 +33,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-frames", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--max-clips", type=int, default=0, help="only the first N content clips (smoke runs)")
     a = ap.parse_args(argv)
     import torch
 
-    from retarget_node.core import RetargetError, retarget
-    from style_gen_node.motion.bvh import generator_to_rep103
     from style_gen_node.pipeline import GeneratorBundle
     from training.generator import common as C
+    from training.generator.evaluate import to_g1_reference
 
     torch.set_num_threads(a.threads)
     a.out.mkdir(parents=True, exist_ok=True)
     index = C.load_index(a.data, 0)
     bundle = GeneratorBundle.load(a.model_dir)
     clips = [c for c in index.clips(a.split) if c.content in WALKING and index.data(c).features.shape[0] >= 60]
+    clips = clips[:a.max_clips] if a.max_clips else clips
     pool = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60]
     rng = np.random.default_rng(a.seed)
     manifest_path = a.out / "manifest.json"
@@ -67,13 +68,8 @@ def main(argv: list[str] | None = None) -> int:
             emb = bundle.style_embedding(bundle.normalize(index.data(ex).features))[None]
             with torch.no_grad():
                 _, j = bundle.generate(x, emb, lam, seed, a.steps)
-            try:
-                ref = retarget(generator_to_rep103(j[0].numpy().astype(np.float64)), 20.0, reference_id=name)
-            except RetargetError as e:
-                infeasible += 1
-                print(f"[stylized_refs] {name}: {e}", flush=True)
-                continue
-            if ref.feasibility is not None and not ref.feasibility.feasible:
+            ref = to_g1_reference(j[0].numpy(), name)
+            if ref is None:
                 infeasible += 1
                 continue
             ref.save(f)
