@@ -4,7 +4,7 @@ ENV := source scripts/env.sh
 PYTEST_ARGS ?=
 
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
-	stylized-refs train-sp-stylized train-experts distill-tracker
+	stylized-refs train-sp-stylized train-experts distill-tracker train-generator
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -67,6 +67,11 @@ evaluate-tracker: setup
 	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/walk_generalist/policy.pt --refs .cache/references \
 		--split models/eval/split.json:test --contents walk walk-turn-left walk-turn-right \
 		--rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval.json
+
+# the shipped generator (scripts/train_generator.sh): time-aligned VAE, the five denoisers, the library;
+# GEN_VAE_STEPS / GEN_STEPS more steps resume each from its state
+train-generator: setup
+	@bash scripts/train_generator.sh
 
 EVAL_ACTIONS ?= 64
 EVAL_ROLLOUTS ?= 4

@@ -8,6 +8,7 @@ the unit string says which).
 """
 from __future__ import annotations
 
+import os
 import statistics
 import time
 
@@ -61,10 +62,18 @@ def run(threads: int = 1, repeats: int = 7) -> list[tuple[str, float, str]]:
     params = count_parameters(b.denoiser) / 1e6
     desc = (f"{T / 20:g} s motion, 50 DDIM steps, CFG lambda {lam:g} (2 passes batched), decoded to joints, "
             f"{threads} thread(s), {what}, denoiser {params:.1f} M ({b.denoiser.cfg.fusion})")
-    return [
+    rows = [
         ("gen_latency_s", lat, f"s (batch 1, median of {repeats}; {desc}; paper 0.24 s on 2x RTX 3080 Ti)"),
         ("gen_latency_s_per_motion_b16", b16, f"s per motion (batch 16; {desc})"),
     ]
+    if threads == 1 and len(os.sched_getaffinity(0)) >= 2:
+        # the same on both cores of this machine (the node's --threads 2), beside the 1-thread figure
+        torch.set_num_threads(2)
+        _one(b, 1, T, 50, lam)
+        lat2 = statistics.median(_one(b, 1, T, 50, lam) for _ in range(repeats))
+        torch.set_num_threads(threads)
+        rows.append(("gen_latency_s_2threads", lat2, f"s (batch 1, median of {repeats}; as gen_latency_s on 2 threads)"))
+    return rows
 
 
 if __name__ == "__main__":

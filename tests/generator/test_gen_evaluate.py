@@ -56,8 +56,9 @@ def test_simulated_success_of_a_real_walk(shared_data, tmp_path):
 
 
 def test_vae_ceiling_of_the_shipped_vae(shared_data, capsys):
-    """The shipped VAE loses style (the evaluation network recognises it far less often in reconstructions):
-    the bound on the generator's SRA that the models card states."""
+    """What the shipped VAE keeps of held-out clips, the bound on every denoiser that the models card states:
+    style and content recognisable well above chance but not more than in the clips themselves, and the
+    stance feet (the query-token VAE it replaced kept 1.5 % contact frames, real motion 54 %)."""
     from training.generator import vae_ceiling
 
     assert vae_ceiling.main(["--data", str(shared_data), "--threads", "1"]) == 0
@@ -65,7 +66,10 @@ def test_vae_ceiling_of_the_shipped_vae(shared_data, capsys):
     real, rec = out["real"], out["vae_reconstruction"]
     assert out["clips"] >= 50
     assert real["style_accuracy"] > 0.8 and real["content_accuracy"] > 0.7
-    assert 0.15 < rec["style_accuracy"] < real["style_accuracy"] - 0.3
+    assert 0.5 < rec["style_accuracy"] <= real["style_accuracy"] + 0.05
+    assert 0.5 < rec["content_accuracy"] <= real["content_accuracy"] + 0.05
+    assert rec["contact_fraction"] > 0.3 and real["contact_fraction"] > 0.4
+    assert 0.0 < rec["joint_error_m"] < 0.3
 
 
 def test_paired_fsf_is_also_compared_where_both_clips_have_contacts(tmp_path):

@@ -40,6 +40,31 @@ def test_vae_shapes_determinism_and_padding():
         vae.encode(torch.randn(1, 41, 263))
 
 
+
+@pytest.mark.parametrize("overlap", [False, True])
+def test_aligned_vae_tokens_own_their_frames(overlap):
+    """Time-aligned latent: a fixed 10-token sequence for up to 40 frames (patch 4); tokens past a shorter
+    motion's end are exactly zero, and changing the last frames leaves the first tokens' decoding alone
+    beyond the conv's reach (what makes a stance foot a local property of the latent)."""
+    cfg = VAEConfig(d_model=32, layers=1, heads=2, ff=64, patch=4, latent_tokens=10, latent_dim=8, max_frames=40,
+                    aligned=True, overlap=overlap, dropout=0.0)
+    vae = MotionVAE(cfg).eval()
+    x = torch.randn(2, 22, 263)
+    mu, logvar = vae.encode(x)
+    assert mu.shape == logvar.shape == (2, 10, 8)
+    assert torch.all(mu[:, 6:] == 0) and torch.all(logvar[:, 6:] == 0)  # 22 frames -> 6 patches
+    assert mu[:, :6].abs().sum() > 0
+    for T in (1, 9, 22, 40):
+        assert vae.decode(mu, T).shape == (2, T, 263)
+    # the decoder of a prefix reads only the prefix's tokens: decoding 8 frames ignores tokens 2..9
+    z2 = mu.clone()
+    z2[:, 2:] = torch.randn_like(z2[:, 2:])
+    assert torch.allclose(vae.decode(mu, 8), vae.decode(z2, 8), atol=1e-6)
+    with pytest.raises(ValueError, match="latent_tokens"):
+        MotionVAE(VAEConfig(patch=4, latent_tokens=8, max_frames=40, aligned=True))
+    with pytest.raises(ValueError, match="aligned"):
+        MotionVAE(VAEConfig(overlap=True))
+
 def test_style_encoder_shapes_unit_norm_and_masking():
     enc = StyleEncoder(StyleEncoderConfig(hidden=32, blocks=2, embed_dim=16)).eval()
     x = torch.randn(3, 60, 263)
@@ -115,8 +140,9 @@ def test_sampler_cfg_paths_and_determinism():
     den.eval()
     _randomise_zero_layers(den)
     sched = NoiseSchedule()
-    cond = den.encode_conditions(torch.randn(1, 4, 8), torch.randn(1, 30, 3), None, torch.randn(1, 16))
-    noise = torch.randn(1, 4, 8)
+    S, dz = den.cfg.latent_tokens, den.cfg.latent_dim
+    cond = den.encode_conditions(torch.randn(1, S, dz), torch.randn(1, 30, 3), None, torch.randn(1, 16))
+    noise = torch.randn(1, S, dz)
     z0 = ddim_sample(den, cond, sched, 10, 0.0, noise=noise)
     z0b = ddim_sample(den, cond, sched, 10, 0.0, noise=noise, batched_cfg=True)
     z1 = ddim_sample(den, cond, sched, 10, 1.0, noise=noise)

@@ -136,6 +136,13 @@ def test_training_scripts_run_resume_and_export(tmp_path, shared_bvh):
     assert train_vae.main(common + ["--steps", "3", "--batch", "4", "--state-dir", str(runs / "vae")]) == 0
     with open(runs / "vae" / "curves.csv") as fh:
         assert [int(r["step"]) for r in csv.DictReader(fh)] == [1, 2, 3]
+    # re-running at the reached step count keeps the export (and its uid, which denoisers are tied to)
+    uid = torch.load(out / "vae.pt", weights_only=True)["uid"]
+    assert train_vae.main(common + ["--steps", "3", "--batch", "4", "--state-dir", str(runs / "vae")]) == 0
+    assert torch.load(out / "vae.pt", weights_only=True)["uid"] == uid
+    with pytest.raises(SystemExit, match="does not fit"):  # a state of another architecture
+        train_vae.main(["--size", "default", "--out", str(tmp_path / "m2"), "--steps", "4",
+                        "--state-dir", str(runs / "vae")])
     assert train_style_encoder.main(common + ["--steps", "2", "--batch", "16", "--state-dir", str(runs / "se")]) == 0
     assert train_diffusion.main(common + ["--steps", "2", "--batch", "2", "--state-dir", str(runs / "df")]) == 0
     # resumed with paired items switched on: the checkpoint records from which step
@@ -150,3 +157,7 @@ def test_training_scripts_run_resume_and_export(tmp_path, shared_bvh):
     b = GeneratorBundle.load(out)
     assert b.trained and b.denoiser.cfg.fusion == "cross_attention"
     assert GeneratorBundle.load(out, "denoiser_mcm_ldm.pt").denoiser.cfg.fusion == "modulation"
+    # a re-exported VAE (new uid) refuses the denoiser state trained against the old one, saying what to do
+    assert train_vae.main(common + ["--steps", "4", "--batch", "4", "--state-dir", str(runs / "vae")]) == 0
+    with pytest.raises(SystemExit, match="another VAE.*--state-dir"):
+        train_diffusion.main(common + ["--steps", "4", "--batch", "2", "--state-dir", str(runs / "df")])

@@ -123,6 +123,12 @@ class WindowSampler:
         return torch.from_numpy(out), torch.from_numpy(mask)
 
 
+def half_weights(state_dict: dict) -> dict:
+    """float16 copies of the floating-point tensors: the shipped file stays at a few MB, and
+    ``load_state_dict`` casts them back into the float32 parameters (the resume state keeps float32)."""
+    return {k: (v.half() if v.is_floating_point() else v) for k, v in state_dict.items()}
+
+
 def collate(items: list[dict]) -> dict:
     out = {}
     for k in items[0]:

@@ -30,10 +30,17 @@ SIZES = {
         "style_encoder": StyleEncoderConfig(),
         "denoiser": DenoiserConfig(latent_tokens=25, latent_dim=16),
     },
+    # time-aligned latent: 25 tokens x 16, token k = frames 8k..8k+7 (models/vae.py says why)
+    "aligned": {
+        "vae": VAEConfig(patch=8, latent_tokens=25, latent_dim=16, aligned=True, overlap=True),
+        "style_encoder": StyleEncoderConfig(),
+        "denoiser": DenoiserConfig(latent_tokens=25, latent_dim=16),
+    },
     "tiny": {  # tests and smoke runs only
-        "vae": VAEConfig(d_model=32, layers=1, heads=2, ff=64, latent_tokens=4, latent_dim=8, dropout=0.0),
+        "vae": VAEConfig(d_model=32, layers=1, heads=2, ff=64, patch=8, latent_tokens=25, latent_dim=8, dropout=0.0,
+                         aligned=True, overlap=True),
         "style_encoder": StyleEncoderConfig(hidden=32, blocks=1, embed_dim=16, dropout=0.0),
-        "denoiser": DenoiserConfig(latent_tokens=4, latent_dim=8, d_model=32, blocks=1, heads=2, ff=64, style_dim=16,
+        "denoiser": DenoiserConfig(latent_tokens=25, latent_dim=8, d_model=32, blocks=1, heads=2, ff=64, style_dim=16,
                                    content_tokens=6, dropout=0.0),
     },
 }

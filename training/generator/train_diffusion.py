@@ -150,11 +150,27 @@ def export(a, variant: Variant, den: Denoiser, cfg, index, vck: dict, sck: dict,
     payload = checkpoint_payload("denoiser", den.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
                                  vae_uid=vck["uid"], style_encoder_uid=sck["uid"])
     den.to(dev)
-    # half-precision weights keep the shipped file at ~7 MB; load_state_dict casts them back to float32
-    payload["state_dict"] = {k: (v.half() if v.is_floating_point() else v) for k, v in payload["state_dict"].items()}
+    payload["state_dict"] = C.half_weights(payload["state_dict"])
     out = a.out / variant.out_file
     C.atomic_save(payload, out)
     return out
+
+
+def resume(state: Path, den: Denoiser, opt, device, vae_uid: str) -> tuple[int, dict]:
+    """Continue from ``state`` only if it was trained against this VAE: a denoiser state of another latent
+    would either not load (other shape) or silently learn on top of a meaningless start."""
+    if state.is_file():
+        st = torch.load(state, map_location="cpu", weights_only=True)
+        old = st.get("extra", {}).get("vae_uid")
+        if old is not None and old != vae_uid:
+            raise SystemExit(f"{state} was trained against another VAE (uid {old}, now {vae_uid}): "
+                             f"pass a new --state-dir or remove it to start over")
+        try:
+            return C.load_state(state, den, opt, device)
+        except RuntimeError as e:
+            raise SystemExit(f"{state} does not fit this denoiser ({str(e).splitlines()[0]}): "
+                             f"pass a new --state-dir or remove it to start over") from e
+    return C.load_state(state, den, opt, device)
 
 
 def main(argv=None) -> int:
@@ -180,7 +196,7 @@ def main(argv=None) -> int:
     sched = NoiseSchedule()
     opt = torch.optim.AdamW(den.parameters(), lr=a.lr, weight_decay=1e-4)
     state = state_dir / "last.pt"
-    step, extra = C.load_state(state, den, opt, device)
+    step, extra = resume(state, den, opt, device, vck["uid"])
     wall0 = float(extra.get("wall_s", 0.0))
     # the step from which items were paired (a run may switch pairing on when it resumes)
     pair_from = extra.get("pair_from_step")
@@ -221,7 +237,8 @@ def main(argv=None) -> int:
             log.add(step, wall0 + time.time() - t0, **parts, **vals)
         prog(step, **parts, **vals)
         if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0, **schedule})
+            C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0, "vae_uid": vck["uid"],
+                                                   **schedule})
             if a.export_every and step % a.export_every == 0:
                 export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})
     out = export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})

@@ -25,6 +25,7 @@ from style_gen_node.motion import features as F
 from style_gen_node.pipeline import VAE_FILE
 
 from . import common as C
+from . import physics as P
 from .configs import SIZES
 
 
@@ -46,6 +47,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--w-vel", type=float, default=0.0,
                    help="L1 on joint velocities of J(x) (m/frame): keeps stance feet still, which the "
                         "feature loss alone smooths into gliding")
+    p.add_argument("--w-contact", type=float, default=0.0,
+                   help="the diffusion's contact loss (training/generator/physics.py) on J(reconstruction) against "
+                        "the input's stance frames: a decoder that cannot plant a stance foot caps every denoiser's FSF")
     p.add_argument("--device", default="auto")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--log-every", type=int, default=50)
@@ -56,7 +60,8 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def vae_loss(vae: MotionVAE, x: torch.Tensor, mask: torch.Tensor, mean: torch.Tensor, std: torch.Tensor,
-             w_rec: float = 1.0, w_joint: float = 1.0, w_kl: float = 1e-4, w_vel: float = 0.0) -> tuple[torch.Tensor, dict]:
+             w_rec: float = 1.0, w_joint: float = 1.0, w_kl: float = 1e-4, w_vel: float = 0.0,
+             w_contact: float = 0.0) -> tuple[torch.Tensor, dict]:
     rec, mu, logvar = vae(x, mask)
     l_rec = C.masked_smooth_l1(rec, x, mask)
     j_rec = F.recover_from_ric(rec * std + mean)
@@ -71,6 +76,10 @@ def vae_loss(vae: MotionVAE, x: torch.Tensor, mask: torch.Tensor, mean: torch.Te
         l_vel = (dv * both).sum() / both.sum().clamp_min(1.0)
         total = total + w_vel * l_vel
         parts["vel"] = l_vel.item()
+    if w_contact > 0:
+        l_con = P.contact_loss(j_rec, j_ref, mask).mean()
+        total = total + w_contact * l_con
+        parts["contact"] = l_con.item()
     return total, {"loss": total.item(), **parts}
 
 
@@ -99,13 +108,14 @@ def evaluate(vae: MotionVAE, sampler: C.WindowSampler, mean, std, device, batche
 def export(a, vae: MotionVAE, cfg, stats, index, step: int, wall_s: float, vals: dict) -> Path:
     """The loadable checkpoint (a new uid each time: denoisers trained on an older export refuse to load)."""
     meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
-            "w_joint": a.w_joint, "w_vel": a.w_vel, "w_kl": a.w_kl,
+            "w_joint": a.w_joint, "w_vel": a.w_vel, "w_kl": a.w_kl, "w_contact": a.w_contact,
             "train_wall_s": wall_s, "split_sha1": index.record()["sha1"],
             "params": count_parameters(vae), **vals}
     dev = next(vae.parameters()).device
     payload = checkpoint_payload("vae", vae.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta,
                                  stats_mean=torch.as_tensor(stats.mean), stats_std=torch.as_tensor(stats.std))
     vae.to(dev)
+    payload["state_dict"] = C.half_weights(payload["state_dict"])
     C.atomic_save(payload, a.out / VAE_FILE)
     return a.out / VAE_FILE
 
@@ -126,19 +136,30 @@ def main(argv=None) -> int:
     vae = MotionVAE(cfg).to(device)
     opt = torch.optim.AdamW(vae.parameters(), lr=a.lr, weight_decay=1e-4)
     state = a.state_dir / "last.pt"
-    step, extra = C.load_state(state, vae, opt, device)
+    try:
+        step, extra = C.load_state(state, vae, opt, device)
+    except RuntimeError as e:
+        raise SystemExit(f"{state} does not fit the '{a.size}' VAE ({str(e).splitlines()[0]}): pass another "
+                         f"--state-dir or remove it to start over") from e
     wall0 = float(extra.get("wall_s", 0.0))
+    shipped = a.out / VAE_FILE
+    if step >= a.steps and shipped.is_file() and \
+            torch.load(shipped, map_location="cpu", weights_only=True).get("meta", {}).get("steps") == step:
+        # re-exporting would give the same weights a new uid and orphan every denoiser trained on them
+        print(f"[vae] {shipped} is already at step {step} (--steps {a.steps}): nothing to do", flush=True)
+        return 0
     if step:
         print(f"[vae] resuming from {state} at step {step}", flush=True)
     print(f"[vae] {count_parameters(vae) / 1e6:.2f} M parameters, {len(train.x)} training clips, device {device}", flush=True)
-    log = C.CurveLog(a.state_dir / "curves.csv", ["loss", "rec", "joint", "kl", "vel", "val_joint_err_cm", "val_feat_l1",
+    log = C.CurveLog(a.state_dir / "curves.csv", ["loss", "rec", "joint", "kl", "vel", "contact", "val_joint_err_cm", "val_feat_l1",
                                                    "val_contact_frac"], step)
     prog = C.Progress("vae", a.steps, step, a.log_every)
     t0 = time.time()
     vals: dict = {}
     while step < a.steps:
         x, m = train.batch(step, a.batch)
-        loss, parts = vae_loss(vae, x.to(device), m.to(device), mean, std, a.w_rec, a.w_joint, a.w_kl, a.w_vel)
+        loss, parts = vae_loss(vae, x.to(device), m.to(device), mean, std, a.w_rec, a.w_joint, a.w_kl, a.w_vel,
+                                a.w_contact)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(vae.parameters(), 1.0)

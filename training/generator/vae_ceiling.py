@@ -1,10 +1,13 @@
 """How much style and content the VAE keeps: the ceiling of any denoiser's SRA / CRA.
 
-    python -m training.generator.vae_ceiling --model-dir models/generator --split test
+    python -m training.generator.vae_ceiling --vae models/generator/vae.pt --split test
 
 The evaluation network's style and content accuracy on the split's clips (>= 3 s, first 10 s) and on their
-VAE reconstructions (posterior mean, decoded to the same length). A generated motion is a decoded latent, so
-it cannot be more recognisable than the reconstruction of a real clip in the target style.
+VAE reconstructions (posterior mean, decoded to the same length), beside the kinematics the generation table
+reports (FSF, A_pos, J_pos, foot-contact fraction, floor-aligned) and the joint error of the reconstruction.
+A generated motion is a decoded latent, so it cannot be more recognisable, or keep more foot contacts, than
+the reconstruction of a real clip. Needs only the VAE checkpoint (so a new VAE is judged before any denoiser
+is trained on it).
 """
 from __future__ import annotations
 
@@ -13,9 +16,17 @@ import json
 from pathlib import Path
 
 
+def _joints(features):
+    import torch
+
+    from style_gen_node.motion import features as F
+
+    return F.recover_from_ric(torch.as_tensor(features, dtype=torch.float64)).numpy()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="training.generator.vae_ceiling", description=__doc__.splitlines()[0])
-    ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
+    ap.add_argument("--vae", type=Path, default=Path("models/generator/vae.pt"))
     ap.add_argument("--eval-net", type=Path, default=Path("models/eval/motion_eval_net.pt"))
     ap.add_argument("--split", default="test")
     ap.add_argument("--data", default=None)
@@ -23,34 +34,48 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     import torch
 
+    import numpy as np
+
+    from style_gen_node.models.vae import MotionVAE
     from style_gen_node.motion import eval_nets as E
-    from style_gen_node.pipeline import GeneratorBundle
+    from style_gen_node.motion import features as F
+    from style_gen_node.pipeline import load_checkpoint
 
     from . import common as C
+    from .evaluate import kinematic_scores
 
     torch.set_num_threads(a.threads)
     index = C.load_index(a.data, 0)
-    bundle = GeneratorBundle.load(a.model_dir)
+    vck = load_checkpoint(a.vae, "vae")
+    vae = MotionVAE.from_config_dict(vck["config"])
+    vae.load_state_dict(vck["state_dict"])
+    vae.eval()
+    stats = F.FeatureStats(np.asarray(vck["stats_mean"], np.float64), np.asarray(vck["stats_std"], np.float64))
     net, ck = E.load_eval_net(a.eval_net)
     styles, contents = list(ck["styles"]), list(ck["contents"])
     clips = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60]
-    real, rec = [], []
+    real, rec, joint_err = [], [], []
     for c in clips:
-        f = index.data(c).features[:bundle.max_frames]
-        x = bundle.normalize(f)[None]
+        f = index.data(c).features[:vae.cfg.max_frames]
+        x = torch.as_tensor(stats.normalize(np.asarray(f, np.float64)), dtype=torch.float32)[None]
         with torch.no_grad():
-            r = bundle.stats.denormalize(bundle.vae.decode(bundle.vae.encode_mean(x), x.shape[1]))[0].numpy()
+            r = stats.denormalize(vae.decode(vae.encode_mean(x), x.shape[1])[0].numpy().astype(np.float64))
         real.append(f)
         rec.append(r)
+        joint_err.append(float(np.linalg.norm(_joints(r) - _joints(f), axis=-1).mean()))
     sl = [styles.index(c.style) for c in clips]
     cl = [contents.index(c.content) for c in clips]
     out = {"clips": len(clips), "split": a.split}
     for name, feats in (("real", real), ("vae_reconstruction", rec)):
         o = E.score_clips(net, feats)
+        kin = kinematic_scores([_joints(f) for f in feats])
         out[name] = {"style_accuracy": E.accuracy(o["style_logits"], sl),
-                     "content_accuracy": E.accuracy(o["content_logits"], cl)}
+                     "content_accuracy": E.accuracy(o["content_logits"], cl), **kin}
         print(f"{name}: style accuracy {out[name]['style_accuracy']:.3f}, content accuracy "
-              f"{out[name]['content_accuracy']:.3f} ({len(clips)} {a.split} clips)")
+              f"{out[name]['content_accuracy']:.3f}, FSF {kin['FSF']:.4f}, A_pos {kin['A_pos']:.3f}, "
+              f"J_pos {kin['J_pos']:.3f}, contact fraction {kin['contact_fraction']:.3f} ({len(clips)} {a.split} clips)")
+    out["vae_reconstruction"]["joint_error_m"] = float(np.mean(joint_err))
+    print(f"reconstruction joint error {np.mean(joint_err) * 100:.1f} cm (root included)")
     print(json.dumps(out))
     return 0
 
