@@ -299,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     from style_gen_node.motion import features as F
 
     ref_row.update(recognition_scores(net, ck, feats, actions, real_emb))
-    ref_row.update(kinematic_scores([F.recover_from_ric(torch.as_tensor(f)).numpy() for f in feats]))
+    ref_row.update(kinematic_scores([F.joints_from_features(f) for f in feats]))
     ref_row["label"] = "real content clip (no transfer)"
     for v in a.variants:
         var = VARIANTS[v]

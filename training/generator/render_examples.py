@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         xe = index.data(ex).features[:a.frames]
         _, j = bundle.generate(bundle.normalize(xc)[None], bundle.style_embedding(bundle.normalize(xe))[None],
                                a.guidance, 0, 50)
-        clips = [F.recover_from_ric(torch.as_tensor(xc)).numpy(), F.recover_from_ric(torch.as_tensor(xe)).numpy(),
+        clips = [F.joints_from_features(xc), F.joints_from_features(xe),
                  j[0].numpy()]
         short = lambda k: k.replace("dataset-1_", "d1 ").replace("dataset-2_", "d2 ")  # noqa: E731
         titles = [f"content {short(content.key)}", f"exemplar {short(ex.key)}", f"result: {style}, λ={a.guidance:g}"]

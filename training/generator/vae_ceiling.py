@@ -16,14 +16,6 @@ import json
 from pathlib import Path
 
 
-def _joints(features):
-    import torch
-
-    from style_gen_node.motion import features as F
-
-    return F.recover_from_ric(torch.as_tensor(features, dtype=torch.float64)).numpy()
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="training.generator.vae_ceiling", description=__doc__.splitlines()[0])
     ap.add_argument("--vae", type=Path, default=Path("models/generator/vae.pt"))
@@ -62,13 +54,13 @@ def main(argv: list[str] | None = None) -> int:
             r = stats.denormalize(vae.decode(vae.encode_mean(x), x.shape[1])[0].numpy().astype(np.float64))
         real.append(f)
         rec.append(r)
-        joint_err.append(float(np.linalg.norm(_joints(r) - _joints(f), axis=-1).mean()))
+        joint_err.append(float(np.linalg.norm(F.joints_from_features(r) - F.joints_from_features(f), axis=-1).mean()))
     sl = [styles.index(c.style) for c in clips]
     cl = [contents.index(c.content) for c in clips]
     out = {"clips": len(clips), "split": a.split}
     for name, feats in (("real", real), ("vae_reconstruction", rec)):
         o = E.score_clips(net, feats)
-        kin = kinematic_scores([_joints(f) for f in feats])
+        kin = kinematic_scores([F.joints_from_features(f) for f in feats])
         out[name] = {"style_accuracy": E.accuracy(o["style_logits"], sl),
                      "content_accuracy": E.accuracy(o["content_logits"], cl), **kin}
         print(f"{name}: style accuracy {out[name]['style_accuracy']:.3f}, content accuracy "

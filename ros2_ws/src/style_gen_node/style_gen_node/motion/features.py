@@ -296,6 +296,12 @@ def recover_from_ric(data: torch.Tensor, joints_num: int = NUM_JOINTS) -> torch.
     return torch.cat([r_pos[..., None, :], rel], dim=-2)
 
 
+
+def joints_from_features(features: np.ndarray) -> np.ndarray:
+    """``J(.)`` for NumPy callers (evaluation, renders): raw features ``(..., T, 263)`` -> joints
+    ``(..., T, 22, 3)`` in float64, through the one torch implementation above."""
+    return recover_from_ric(torch.as_tensor(np.asarray(features, dtype=np.float64))).numpy()
+
 # ----------------------------------------------------------------------------- normalisation
 
 @dataclass

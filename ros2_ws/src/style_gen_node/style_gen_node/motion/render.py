@@ -28,7 +28,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .features import FEATURE_DIM, FeatureStats, recover_from_ric
+from .features import FEATURE_DIM, FeatureStats, joints_from_features
 from .metrics import contact_frames, fsf
 from .skeleton import FEET, NUM_JOINTS, SMPL22_JOINT_NAMES, SMPL22_PARENTS
 
@@ -69,10 +69,9 @@ def as_joints(arr: np.ndarray, stats: FeatureStats | None = None, name: str = "m
     elif a.ndim == 2 and a.shape[1] == NUM_JOINTS * 3:
         j = a.reshape(len(a), NUM_JOINTS, 3)
     elif a.ndim == 2 and a.shape[1] == FEATURE_DIM:
-        import torch
         if stats is not None:
             a = stats.denormalize(a)
-        j = recover_from_ric(torch.as_tensor(a)).numpy()
+        j = joints_from_features(a)
     else:
         raise RenderError(f"{name}: expected joints (T, 22, 3) or features (T, 263), got shape {a.shape}")
     if len(j) < 1:
