@@ -69,7 +69,20 @@ def test_realtime_stand_trial_5s(tmp_path):
     window = (stamps >= start + 0.5) & (stamps <= end)
     assert window.sum() >= 0.9 * 4.5 * 50
     assert (state["last_target_sequence"][window] > 0).all()
-    assert (state["status"][window] == 0).all(), set(state["status_text"])
+    # The commander is a Python timer in a separate process on 2 shared cores, not a real-time task: a
+    # scheduling stall longer than 3 periods (60 ms) does happen now and then (seen once in CI: 61 ms), and the
+    # bridge must then hold with damping and resume. Allowed: a few such holds, each short and each followed by
+    # "targets resumed"; not allowed: a stream that breaks down or a watchdog that never lets go.
+    held = state["status"][window] != 0
+    text = np.asarray(state["status_text"], dtype=object)[window]
+    texts = set(text[held])
+    assert all(t.startswith("no joint targets") for t in texts), texts
+    assert held.mean() <= 0.02, (int(held.sum()), int(window.sum()), texts)
+    episodes = np.flatnonzero(np.diff(np.r_[0, held.astype(int), 0]) == 1)
+    ends = np.flatnonzero(np.diff(np.r_[0, held.astype(int), 0]) == -1)
+    assert ((ends - episodes) <= 3).all(), list(zip(episodes, ends))  # each hold over within 3 periods
+    if held.any():
+        assert "targets resumed" in set(text), set(text)
     z = bag["/g1/ground_truth"]["pose.pose.position.z"]
     assert np.abs(z - DEFAULT_ROOT_HEIGHT).max() < 0.05
     assert end - 0.1 <= stamps[-1]
@@ -78,7 +91,8 @@ def test_realtime_stand_trial_5s(tmp_path):
     ticks = res.bridge_stats["ticks"]
     assert ticks["ticks"] >= 4500
     print(f"\nrealtime: sim/wall slope {slope:.4f}, tick lateness p50 {ticks['p50_ms']:.3f} ms, p99 "
-          f"{ticks['p99_ms']:.3f} ms, missed {ticks['missed']}/{ticks['ticks']}, cpu {res.bridge_stats['cpu_share']:.2f}")
+          f"{ticks['p99_ms']:.3f} ms, missed {ticks['missed']}/{ticks['ticks']}, cpu {res.bridge_stats['cpu_share']:.2f}, "
+          f"watchdog holds in the window {int(held.sum())}/{int(window.sum())} states")
 
 
 def test_killing_the_bridge_mid_trial_leaves_a_readable_bag(tmp_path):
