@@ -206,3 +206,48 @@ def test_content_clusters_from_root_path_and_arm_energy(ref):
     wave.joint_velocities[:, 15:] = 2.0  # arms only
     assert assign_cluster(wave) == "upper_body"
     assert cluster_features(wave)["arm_energy_share"] == pytest.approx(1.0)
+
+
+def test_env_randomises_as_the_bridge_does(ref):
+    """The training env draws from the bridge's own ranges: latency, joint friction, inertia, sensor noise."""
+    from g1_sim_bridge.randomization import RandomizationRanges
+
+    env = TrackingEnv(ReferenceBank([ref]), EnvConfig(num_envs=64, push_velocity=0.0))
+    R = RandomizationRanges()
+    assert env.cfg.ranges == R
+    # latency 0-20 ms in whole 5 ms substeps, i.e. 0..4, and not all the same
+    assert env.latency_steps.min() >= 0 and env.latency_steps.max() <= 4 and len(set(env.latency_steps)) >= 3
+    jf = env.dr_jfric[:, env.dadr]
+    assert (jf >= R.joint_friction[0]).all() and (jf <= R.joint_friction[1]).all() and jf.std() > 0.05
+    ratio = env.dr_inertia[:, 1:] / env.sim.model.body_inertia[None, 1:]
+    assert ratio.min() >= R.inertia_scale[0] - 1e-9 and ratio.max() <= R.inertia_scale[1] + 1e-9
+    # sensing the same state twice gives different, noisy frames of the bridge's size
+    a, b = env._proprio(), env._proprio()
+    q_cols = slice(6, 6 + NUM_JOINTS)
+    assert np.std(a[:, q_cols] - b[:, q_cols]) == pytest.approx(np.sqrt(2) * R.joint_pos_noise, rel=0.1)
+    quiet = TrackingEnv(ReferenceBank([ref]), EnvConfig(num_envs=4, randomize=False, push_velocity=0.0))
+    assert np.array_equal(quiet._proprio(), quiet._proprio()) and not quiet.latency_steps.any()
+
+
+def test_batch_latency_holds_the_previous_targets():
+    """A latency of k substeps keeps the old targets for k substeps; a full period's latency = old targets."""
+    from g1_sim_bridge.batch import BatchConfig, G1Batch
+
+    runs = []
+    for lat in ([0, 0], [4, 2]):
+        b = G1Batch(BatchConfig(nsim=2, nthread=1))
+        b.reset()
+        old = np.repeat(b.table.default_pose[None], 2, 0)
+        new = old.copy()
+        new[:, 3] += 0.3  # a knee
+        b.step(old)
+        b.step(new, np.array(lat))
+        runs.append(b.qpos.copy())
+    ref_b = G1Batch(BatchConfig(nsim=2, nthread=1))
+    ref_b.reset()
+    old = np.repeat(ref_b.table.default_pose[None], 2, 0)
+    ref_b.step(old)
+    ref_b.step(old)
+    assert np.array_equal(runs[1][0], ref_b.qpos[0])        # 4 of 4 substeps late: the old targets throughout
+    assert not np.array_equal(runs[1][1], runs[0][1])         # 2 of 4 late: between
+    assert not np.array_equal(runs[1][1], ref_b.qpos[1])

@@ -4,8 +4,10 @@ Same model builder, PD law, gains, torque limits and armature as the bridge; phy
 substeps per 50 Hz policy step and box feet for speed (evaluation re-checks at 1 kHz with capsule feet).
 Rewards are the paper's appendix table (weights and scales as given); starts on random reference frames
 with failure-weighted sampling over 1 s bins; terminations on root-height and end-effector height error
-and tilt mismatch; velocity pushes and seeded per-environment randomisation of friction, mass and motor
-strength.
+and tilt mismatch; velocity pushes and seeded per-environment randomisation drawn from the bridge's own
+`RandomizationRanges`: foot friction, mass, inertia, motor strength, joint friction, command latency and
+sensor noise. (Until session 5 latency, joint friction and sensor noise were missing here; measured on the
+test walks without pushes, the bridge's latency alone cost the iteration-5000 policy 10 points of success.)
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ import numpy as np
 from g1_robot import END_EFFECTOR_BODIES, FOOT_BODIES, HAND_BODIES, NUM_JOINTS, robot_table
 from g1_sim_bridge.batch import BatchConfig, G1Batch
 from g1_sim_bridge.model import ModelConfig
+from g1_sim_bridge.randomization import RandomizationRanges
 from tracker_node.policy import PolicyConfig, ProprioHistory, assemble, proprio_frame
 from tracker_node.reference import ReferenceBank
 
@@ -48,12 +51,26 @@ class EnvConfig:
     push_interval_s: tuple[float, float] = (1.0, 3.0)
     push_velocity: float = 0.5          # m/s, max horizontal velocity push
     randomize: bool = True
-    friction: tuple[float, float] = (0.3, 1.6)
-    mass_scale: tuple[float, float] = (0.9, 1.1)
-    motor_strength: tuple[float, float] = (0.9, 1.1)
+    ranges: RandomizationRanges = RandomizationRanges()  # the bridge's table: friction, mass, latency, noise...
     bin_s: float = 1.0                  # failure-weighted start sampling bins
     seed: int = 0
     policy: PolicyConfig = field(default_factory=PolicyConfig)
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,4) w,x,y,z Hamilton product a*b."""
+    aw, ax, ay, az = a.T
+    bw, bx, by, bz = b.T
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def _small_rotation(rng: np.random.Generator, n: int, std: float) -> np.ndarray:
+    """(N,4) rotations about a random axis by N(0, std) rad, as the bridge's orientation noise."""
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    half = 0.5 * rng.normal(0.0, std, n)
+    return np.concatenate([np.cos(half)[:, None], np.sin(half)[:, None] * axis], -1)
 
 
 def _quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
@@ -120,6 +137,7 @@ class TrackingEnv:
         self.fail_counts = [np.ones(k) for k in nbins]
         self.episode_return = np.zeros(self.n)
         self.episode_len = np.zeros(self.n, dtype=np.int64)
+        self.latency_steps = np.zeros(self.n, dtype=np.int64)
         self._dr_setup()
         self.reset(np.arange(self.n))
 
@@ -133,8 +151,11 @@ class TrackingEnv:
         self.dr_gain = b.expand("actuator_gainprm")
         self.dr_bias = b.expand("actuator_biasprm")
         self.dr_force = b.expand("actuator_forcerange")
+        self.dr_inertia = b.expand("body_inertia")
+        self.dr_jfric = b.expand("dof_frictionloss")
         self._nominal = (m.geom_friction.copy(), m.body_mass.copy(), m.actuator_gainprm.copy(),
                          m.actuator_biasprm.copy(), m.actuator_forcerange.copy())
+        self._nominal_inertia, self._nominal_jfric = m.body_inertia.copy(), m.dof_frictionloss.copy()
         self.foot_geoms = np.concatenate(self.sim.idx.foot_geoms)
 
     def _randomize(self, ids: np.ndarray) -> None:
@@ -142,11 +163,20 @@ class TrackingEnv:
             return
         fr, ms, g, bi, fo = self._nominal
         k = len(ids)
-        r = self.rng
+        r, R = self.rng, self.cfg.ranges
         self.dr_friction[ids] = fr
-        self.dr_friction[np.ix_(ids, self.foot_geoms, [0])] = r.uniform(*self.cfg.friction, (k, 1, 1))
-        self.dr_mass[ids] = ms * r.uniform(*self.cfg.mass_scale, (k, ms.shape[0]))
-        s = r.uniform(*self.cfg.motor_strength, (k, NUM_JOINTS))
+        self.dr_friction[np.ix_(ids, self.foot_geoms, [0])] = r.uniform(*R.foot_friction, (k, 1, 1))
+        # as `apply_model_params`: the world body keeps its nominal values
+        mass_s = r.uniform(*R.mass_scale, (k, ms.shape[0]))
+        inertia_s = r.uniform(*R.inertia_scale, (k, ms.shape[0]))
+        mass_s[:, 0] = inertia_s[:, 0] = 1.0
+        self.dr_mass[ids] = ms * mass_s
+        self.dr_inertia[ids] = self._nominal_inertia * inertia_s[..., None]
+        self.dr_jfric[ids] = self._nominal_jfric
+        self.dr_jfric[np.ix_(ids, self.dadr)] = r.uniform(*R.joint_friction, (k, NUM_JOINTS))
+        # the bridge rounds its latency to whole 1 ms steps; here to whole physics substeps
+        self.latency_steps[ids] = np.rint(r.uniform(*R.latency_s, k) / self.cfg.physics_dt).astype(np.int64)
+        s = r.uniform(*R.motor_strength, (k, NUM_JOINTS))
         a = self.sim.idx.actuator_ids
         self.dr_gain[ids] = g
         self.dr_bias[ids] = bi
@@ -198,9 +228,17 @@ class TrackingEnv:
 
     # ------------------------------------------------------------------ observation
     def _proprio(self, ids: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """What the policy senses; with randomisation on, with the bridge's sensor noise (`G1Sim.state`)."""
         qp, qv = self.sim.qpos[ids], self.sim.qvel[ids]
-        return proprio_frame(qp[:, 3:7], qv[:, 3:6], qp[:, self.qadr], qv[:, self.dadr], self.prev_action[ids],
-                             self.table.default_pose).astype(np.float32)
+        quat, gyro, q, dq = qp[:, 3:7], qv[:, 3:6], qp[:, self.qadr], qv[:, self.dadr]
+        if self.cfg.randomize:
+            R, r, n = self.cfg.ranges, self.rng, quat.shape[0]
+            q = q + r.normal(0.0, R.joint_pos_noise, q.shape)
+            dq = dq + r.normal(0.0, R.joint_vel_noise, dq.shape)
+            gyro = gyro + r.normal(0.0, R.gyro_noise, gyro.shape)
+            if R.orientation_noise > 0:
+                quat = _quat_mul(quat, _small_rotation(r, n, R.orientation_noise))
+        return proprio_frame(quat, gyro, q, dq, self.prev_action[ids], self.table.default_pose).astype(np.float32)
 
     def observe(self) -> np.ndarray:
         return assemble(self.history, self.bank.preview(self.ref_idx, self.t), self.pcfg)
@@ -212,7 +250,7 @@ class TrackingEnv:
         action = np.clip(action, -10.0, 10.0)
         q_ref_next = self.bank.sample("q", self.ref_idx, self.t + dt)
         target = self.table.clamp(q_ref_next + self.pcfg.action_scale * action)
-        self.sim.step(target)
+        self.sim.step(target, self.latency_steps if cfg.randomize else None)
         self.t += dt
         self.episode_len += 1
 

@@ -51,10 +51,27 @@ class G1Batch:
         self.ctrl[ids] = self.table.default_pose[None, :] if len(self.idx.actuator_ids) == NUM_JOINTS else 0.0
         self.batch.forward(ids)
 
-    def step(self, joint_targets: np.ndarray) -> None:
-        """One control period for every simulation: targets (nsim, 29) in table order."""
-        self.ctrl[:, self.idx.actuator_ids] = joint_targets
-        self.batch.step(nstep=self.substeps)
+    def step(self, joint_targets: np.ndarray, latency_steps: np.ndarray | None = None) -> None:
+        """One control period for every simulation: targets (nsim, 29) in table order.
+
+        `latency_steps` (nsim,) delays each simulation's new targets by that many physics substeps, as the
+        bridge's randomised command latency does (`G1Sim`, 0-20 ms): the previous targets act until then.
+        """
+        a = self.idx.actuator_ids
+        if latency_steps is None or not np.any(latency_steps > 0):
+            self.ctrl[:, a] = joint_targets
+            self.batch.step(nstep=self.substeps)
+            return
+        lat = np.minimum(np.asarray(latency_steps, dtype=np.int64), self.substeps)
+        late = int(lat.max())
+        for k in range(late):
+            on = lat <= k
+            if on.any():
+                self.ctrl[np.ix_(on, a)] = joint_targets[on]
+            self.batch.step(nstep=1)
+        self.ctrl[:, a] = joint_targets
+        if self.substeps > late:
+            self.batch.step(nstep=self.substeps - late)
 
     @property
     def base_height(self) -> np.ndarray:
