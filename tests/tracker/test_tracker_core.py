@@ -251,3 +251,19 @@ def test_batch_latency_holds_the_previous_targets():
     assert np.array_equal(runs[1][0], ref_b.qpos[0])        # 4 of 4 substeps late: the old targets throughout
     assert not np.array_equal(runs[1][1], runs[0][1])         # 2 of 4 late: between
     assert not np.array_equal(runs[1][1], ref_b.qpos[1])
+
+
+def test_evaluation_conditions_remove_exactly_what_is_named():
+    from g1_sim_bridge.randomization import RandomizationRanges
+    from training.tracker.evaluate import EvalConfig, conditions
+
+    cfg, sim_cfg, ranges = conditions()
+    assert cfg == EvalConfig() and ranges == RandomizationRanges() and sim_cfg.model.timestep == 0.001
+    cfg, _, ranges = conditions(["latency", "pushes"])
+    assert cfg.push_velocity == 0.0 and cfg.randomize
+    assert ranges.latency_s == (0.0, 0.0) and ranges.joint_friction == RandomizationRanges().joint_friction
+    cfg, sim_cfg, _ = conditions(["randomization"], training_physics=True)
+    assert not cfg.randomize and cfg.push_velocity > 0
+    assert sim_cfg.model.timestep == 0.005 and sim_cfg.model.foot == "box"
+    with pytest.raises(ValueError, match="unknown"):
+        conditions(["gravity"])

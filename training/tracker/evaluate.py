@@ -9,6 +9,11 @@ Success = the reference ran to its end with no fall, no divergence and no safety
 also be a folder of cluster experts (``<cluster>/policy.pt``, paper table 3's SE-only): each reference is then
 tracked by the expert of its cluster (`training.tracker.clusters`), i.e. with oracle expert selection. Prints
 `sim_success_rate` and `tracking_error` and writes a JSON with every rollout.
+
+``--without`` takes parts of the perturbation away (pushes, all randomisation, or one group of it) and
+``--training-physics`` swaps in the training model (200 Hz, box feet), to measure what limits success:
+
+    python -m training.tracker.evaluate ... --without latency sensor-noise
 """
 from __future__ import annotations
 
@@ -16,7 +21,7 @@ import argparse
 import json
 import multiprocessing as mp
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,14 +37,46 @@ class EvalConfig:
 _WORKER: dict = {}
 
 
-def _init_worker(policy_path: str | None) -> None:
+# what `--without` removes from the bridge's randomisation table
+_DROPS: dict[str, dict] = {
+    "latency": {"latency_s": (0.0, 0.0)},
+    "sensor-noise": {"joint_pos_noise": 0.0, "joint_vel_noise": 0.0, "gyro_noise": 0.0, "acc_noise": 0.0,
+                     "orientation_noise": 0.0},
+    "joint-friction": {"joint_friction": (0.0, 0.0)},
+    "mass": {"mass_scale": (1.0, 1.0), "inertia_scale": (1.0, 1.0)},
+    "motor-strength": {"motor_strength": (1.0, 1.0)},
+    "foot-friction": {"foot_friction": (0.6, 0.6)},
+}
+WITHOUT_CHOICES = ("pushes", "randomization", *_DROPS)
+
+
+def conditions(without: list[str] | tuple[str, ...] = (), training_physics: bool = False):
+    """(EvalConfig, SimConfig, RandomizationRanges) for an evaluation with parts of the perturbation removed."""
+    from g1_sim_bridge.model import ModelConfig
+    from g1_sim_bridge.randomization import RandomizationRanges
+    from g1_sim_bridge.sim import SimConfig
+
+    bad = [w for w in without if w not in WITHOUT_CHOICES]
+    if bad:
+        raise ValueError(f"unknown --without {bad}; choose from {WITHOUT_CHOICES}")
+    cfg = EvalConfig(push_velocity=0.0 if "pushes" in without else EvalConfig.push_velocity,
+                     randomize="randomization" not in without)
+    ranges = RandomizationRanges()
+    for w in without:
+        ranges = replace(ranges, **_DROPS.get(w, {}))
+    model = ModelConfig(timestep=0.005, foot="box", visual_meshes=False) if training_physics else ModelConfig()
+    return cfg, SimConfig(model=model), ranges
+
+
+def _init_worker(policy_path: str | None, sim_cfg=None, ranges=None) -> None:
     import torch
 
-    from g1_sim_bridge.sim import G1Sim
+    from g1_sim_bridge.randomization import RandomizationRanges
+    from g1_sim_bridge.sim import G1Sim, SimConfig
     from tracker_node.controller import TrackingController
 
     torch.set_num_threads(1)
-    _WORKER["sim"] = G1Sim()
+    _WORKER["sim"] = G1Sim(sim_cfg or SimConfig(), ranges or RandomizationRanges())
     if policy_path and Path(policy_path).is_dir():
         _WORKER["experts"] = {p.parent.name: TrackingController.from_checkpoint(p)
                               for p in sorted(Path(policy_path).glob("*/policy.pt"))}
@@ -108,11 +145,14 @@ def _run(args) -> dict:
     return rollout(*args)
 
 
-def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int = 2, seed: int = 0) -> dict:
-    jobs = [(str(r), seed + 1000 * i + k) for i, r in enumerate(refs) for k in range(rollouts)]
+def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int = 2, seed: int = 0,
+             without: list[str] | tuple[str, ...] = (), training_physics: bool = False) -> dict:
+    cfg, sim_cfg, ranges = conditions(without, training_physics)
+    jobs = [(str(r), seed + 1000 * i + k, cfg) for i, r in enumerate(refs) for k in range(rollouts)]
     t0 = time.monotonic()
     ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(str(policy) if policy else None,)) as pool:
+    with ctx.Pool(workers, initializer=_init_worker,
+                  initargs=(str(policy) if policy else None, sim_cfg, ranges)) as pool:
         results = []
         for i, r in enumerate(pool.imap_unordered(_run, jobs, chunksize=2)):
             results.append(r)
@@ -126,7 +166,7 @@ def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int 
         reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
     return {"sim_success_rate": sr, "tracking_error": err, "rollouts": len(results), "references": len(refs),
             "reasons": reasons, "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
-            "results": results}
+            "without": list(without), "training_physics": training_physics, "results": results}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -141,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-refs", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--without", nargs="*", default=[], choices=WITHOUT_CHOICES,
+                    help="remove pushes, all randomisation, or one randomisation group (diagnosis)")
+    ap.add_argument("--training-physics", action="store_true", help="200 Hz box-foot training model instead of 1 kHz")
     args = ap.parse_args(argv)
     from training.tracker.train import clip_content
 
@@ -161,7 +204,8 @@ def main(argv: list[str] | None = None) -> int:
     if not files:
         print("[evaluate] no references")
         return 2
-    out = evaluate(args.policy, files, args.rollouts, args.workers)
+    out = evaluate(args.policy, files, args.rollouts, args.workers, without=args.without,
+                   training_physics=args.training_physics)
     print(f"sim_success_rate: {out['sim_success_rate']:.4f} ({out['rollouts']} rollouts on {out['references']} references)")
     print(f"tracking_error: {out['tracking_error']:.4f} (mean normalised joint deviation)")
     print(f"reasons: {out['reasons']}")
