@@ -45,7 +45,7 @@ def real_test_refs(refs: Path, split: Path, max_refs: int) -> list[Path]:
 
 
 def tracker_table(out: Path, real: list[Path], stylized: list[Path], rollouts: int, workers: int) -> list[dict]:
-    from training.tracker.evaluate import evaluate
+    from training.tracker.evaluate import evaluate, policy_fingerprint
 
     rows = []
     cache = out / "cache" / f"tracker_r{rollouts}"
@@ -57,8 +57,12 @@ def tracker_table(out: Path, real: list[Path], stylized: list[Path], rollouts: i
         row = {"variant": name, "checkpoint": str(ckpt) if ckpt else "-"}
         for label, files in (("real", real), ("stylized", stylized)):
             f = cache / f"{name.replace(' ', '_')}_{label}.json"
-            if f.is_file():
-                r = json.loads(f.read_text())
+            r = json.loads(f.read_text()) if f.is_file() else None
+            if r is not None and r.get("policy_sha") != policy_fingerprint(ckpt):
+                print(f"[evaluate_all] {f.name}: computed with another policy, evaluating again", flush=True)
+                r = None
+            if r is not None:
+                pass
             elif files:
                 r = evaluate(ckpt, files, rollouts, workers)
                 r.pop("results", None)

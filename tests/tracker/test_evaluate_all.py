@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 
@@ -30,3 +31,25 @@ def test_tracker_table_rows_for_every_variant(tmp_path):
     stamps = [p.stat().st_mtime_ns for p in cached]
     EA.tracker_table(tmp_path / "out", [f], [f], rollouts=1, workers=1)
     assert [p.stat().st_mtime_ns for p in cached] == stamps
+
+
+def test_a_cached_score_of_another_policy_is_computed_again(tmp_path, capsys):
+    """Replacing a shipped policy must not leave its old success rate in the report (caches carry a hash)."""
+    from training.tracker.evaluate import policy_fingerprint
+
+    ref = synthetic_reference(2.0)
+    f = tmp_path / "synthetic.npz"
+    np.savez(f, **{k.name: np.asarray(getattr(ref, k.name)) for k in dataclasses.fields(ref) if k.name != "name"})
+    EA.tracker_table(tmp_path / "out", [f], [], rollouts=1, workers=1)
+    cache = tmp_path / "out" / "cache" / "tracker_r1" / "SP-original_real.json"
+    r = json.loads(cache.read_text())
+    assert r["policy_sha"] == policy_fingerprint(EA.TRACKER_VARIANTS["SP-original"])
+    assert policy_fingerprint(None) == "pd-playback" != r["policy_sha"]
+    r["policy_sha"], r["sim_success_rate"] = "another-policy", -1.0
+    cache.write_text(json.dumps(r))
+    capsys.readouterr()
+    rows = EA.tracker_table(tmp_path / "out", [f], [], rollouts=1, workers=1)
+    assert "SP-original_real.json: computed with another policy" in capsys.readouterr().out
+    by = {row["variant"]: row for row in rows}
+    assert 0.0 <= by["SP-original"]["real"]["sim_success_rate"] <= 1.0
+    assert json.loads(cache.read_text())["policy_sha"] == policy_fingerprint(EA.TRACKER_VARIANTS["SP-original"])

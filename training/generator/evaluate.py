@@ -188,7 +188,7 @@ def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | Non
                 "sim_infeasible": infeasible}
     r = evaluate(policy, files, rollouts, workers)
     return {"SR": r["sim_success_rate"], "tracking_error": r["tracking_error"], "sim_motions": len(files),
-            "sim_rollouts": r["rollouts"], "sim_infeasible": infeasible}
+            "sim_rollouts": r["rollouts"], "sim_infeasible": infeasible, "sim_policy_sha": r["policy_sha"]}
 
 
 def run_one(name: str, bundle_loader, index, actions, guidance: float, steps: int, net, ck, real_emb, cache: Path,
@@ -196,7 +196,18 @@ def run_one(name: str, bundle_loader, index, actions, guidance: float, steps: in
     cache.mkdir(parents=True, exist_ok=True)
     score_file = cache / f"{name}.json"
     if score_file.is_file():
-        return json.loads(score_file.read_text())
+        res = json.loads(score_file.read_text())
+        from training.tracker.evaluate import policy_fingerprint
+
+        if rollouts <= 0 or res.get("sim_policy_sha") == policy_fingerprint(policy):
+            return res
+        # the generated motions and their G1 references are cached; only the tracking is redone
+        z = np.load(cache / f"{name}.npz")
+        print(f"[evaluate] {name}: tracked with another policy, simulating again", flush=True)
+        res.update(simulate([z[f"j{i}"] for i in range(len(actions))], actions, policy, rollouts,
+                            cache / f"{name}_refs", workers))
+        score_file.write_text(json.dumps(res, indent=2))
+        return res
     gen_file = cache / f"{name}.npz"
     t0 = time.monotonic()
     if gen_file.is_file():

@@ -145,6 +145,21 @@ def _run(args) -> dict:
     return rollout(*args)
 
 
+def policy_fingerprint(policy: Path | None) -> str:
+    """Content hash of a policy file (or of every expert in a folder), so cached scores know what they measured."""
+    import hashlib
+
+    if policy is None:
+        return "pd-playback"
+    policy = Path(policy)
+    files = sorted(policy.glob("*/policy.pt")) if policy.is_dir() else [policy]
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.name.encode() if not policy.is_dir() else str(f.relative_to(policy)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int = 2, seed: int = 0,
              without: list[str] | tuple[str, ...] = (), training_physics: bool = False) -> dict:
     cfg, sim_cfg, ranges = conditions(without, training_physics)
@@ -166,7 +181,8 @@ def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int 
         reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
     return {"sim_success_rate": sr, "tracking_error": err, "rollouts": len(results), "references": len(refs),
             "reasons": reasons, "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
-            "without": list(without), "training_physics": training_physics, "results": results}
+            "policy_sha": policy_fingerprint(policy), "without": list(without),
+            "training_physics": training_physics, "results": results}
 
 
 def main(argv: list[str] | None = None) -> int:
