@@ -61,13 +61,11 @@ def tracker_table(out: Path, real: list[Path], stylized: list[Path], rollouts: i
             if r is not None and r.get("policy_sha") != policy_fingerprint(ckpt):
                 print(f"[evaluate_all] {f.name}: computed with another policy, evaluating again", flush=True)
                 r = None
-            if r is not None:
-                pass
-            elif files:
+            if r is None and files:
                 r = evaluate(ckpt, files, rollouts, workers)
                 r.pop("results", None)
                 f.write_text(json.dumps(r, indent=2))
-            else:
+            elif r is None:
                 r = {"sim_success_rate": float("nan"), "tracking_error": float("nan"), "rollouts": 0}
             row[label] = r
             print(f"[evaluate_all] tracker {name} on {label}: SR {r['sim_success_rate']:.3f}, "
