@@ -184,8 +184,11 @@ def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | Non
             ref.save(f)
         files.append(f)
     if not files or rollouts <= 0:
+        from training.tracker.evaluate import policy_fingerprint
+
+        # nothing was tracked, but with this policy: a rerun need not "track again"
         return {"SR": float("nan"), "tracking_error": float("nan"), "sim_motions": len(files),
-                "sim_infeasible": infeasible}
+                "sim_infeasible": infeasible, "sim_policy_sha": policy_fingerprint(policy) if rollouts > 0 else None}
     r = evaluate(policy, files, rollouts, workers)
     return {"SR": r["sim_success_rate"], "tracking_error": r["tracking_error"], "sim_motions": len(files),
             "sim_rollouts": r["rollouts"], "sim_infeasible": infeasible, "sim_policy_sha": r["policy_sha"]}

@@ -28,25 +28,21 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
-    from style_gen_node.models.vae import MotionVAE
     from style_gen_node.motion import eval_nets as E
     from style_gen_node.motion import features as F
-    from style_gen_node.pipeline import load_checkpoint
+    from style_gen_node.pipeline import load_checkpoint, vae_from_checkpoint
 
     from . import common as C
     from .evaluate import kinematic_scores
 
     torch.set_num_threads(a.threads)
     index = C.load_index(a.data, 0)
-    vck = load_checkpoint(a.vae, "vae")
-    vae = MotionVAE.from_config_dict(vck["config"])
-    vae.load_state_dict(vck["state_dict"])
+    vae, stats = vae_from_checkpoint(load_checkpoint(a.vae, "vae"))
     vae.eval()
-    stats = F.FeatureStats(np.asarray(vck["stats_mean"], np.float64), np.asarray(vck["stats_std"], np.float64))
     net, ck = E.load_eval_net(a.eval_net)
     styles, contents = list(ck["styles"]), list(ck["contents"])
     clips = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60]
-    real, rec, joint_err = [], [], []
+    real, rec, joints = [], [], {"real": [], "vae_reconstruction": []}
     for c in clips:
         f = index.data(c).features[:vae.cfg.max_frames]
         x = torch.as_tensor(stats.normalize(np.asarray(f, np.float64)), dtype=torch.float32)[None]
@@ -54,13 +50,16 @@ def main(argv: list[str] | None = None) -> int:
             r = stats.denormalize(vae.decode(vae.encode_mean(x), x.shape[1])[0].numpy().astype(np.float64))
         real.append(f)
         rec.append(r)
-        joint_err.append(float(np.linalg.norm(F.joints_from_features(r) - F.joints_from_features(f), axis=-1).mean()))
+        joints["real"].append(F.joints_from_features(f))
+        joints["vae_reconstruction"].append(F.joints_from_features(r))
+    joint_err = [float(np.linalg.norm(jr - jf, axis=-1).mean())
+                 for jr, jf in zip(joints["vae_reconstruction"], joints["real"])]
     sl = [styles.index(c.style) for c in clips]
     cl = [contents.index(c.content) for c in clips]
     out = {"clips": len(clips), "split": a.split}
     for name, feats in (("real", real), ("vae_reconstruction", rec)):
         o = E.score_clips(net, feats)
-        kin = kinematic_scores([F.joints_from_features(f) for f in feats])
+        kin = kinematic_scores(joints[name])
         out[name] = {"style_accuracy": E.accuracy(o["style_logits"], sl),
                      "content_accuracy": E.accuracy(o["content_logits"], cl), **kin}
         print(f"{name}: style accuracy {out[name]['style_accuracy']:.3f}, content accuracy "

@@ -64,6 +64,14 @@ def load_checkpoint(path: Path, kind: str) -> dict:
     return ck
 
 
+def vae_from_checkpoint(v: dict) -> tuple[MotionVAE, F.FeatureStats]:
+    """The VAE and the feature normalisation stored with it (a VAE is judged alone, before any denoiser)."""
+    vae = MotionVAE.from_config_dict(v["config"])
+    vae.load_state_dict(v["state_dict"])
+    stats = F.FeatureStats(np.asarray(v["stats_mean"], dtype=np.float64), np.asarray(v["stats_std"], dtype=np.float64))
+    return vae, stats
+
+
 @dataclass
 class GeneratorBundle:
     vae: MotionVAE
@@ -89,13 +97,11 @@ class GeneratorBundle:
         n = load_checkpoint(d / denoiser_file, "denoiser")
         if n.get("vae_uid") != v.get("uid") or n.get("style_encoder_uid") != s.get("uid"):
             raise NotTrained(f"{d / denoiser_file} was trained with other VAE/style-encoder checkpoints than the ones in {d}")
-        vae = MotionVAE.from_config_dict(v["config"])
-        vae.load_state_dict(v["state_dict"])
+        vae, stats = vae_from_checkpoint(v)
         enc = StyleEncoder.from_config_dict(s["config"])
         enc.load_state_dict(s["state_dict"])
         den = Denoiser.from_config_dict(n["config"])
         den.load_state_dict(n["state_dict"])
-        stats = F.FeatureStats(np.asarray(v["stats_mean"], dtype=np.float64), np.asarray(v["stats_std"], dtype=np.float64))
         library, lib_note = None, "no library"
         lp = d / LIBRARY_FILE
         if lp.is_file():
