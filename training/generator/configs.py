@@ -56,10 +56,18 @@ class Variant:
     physics_t_max: int = 300
     p_drop: float = 0.25
     eval_guidance: float = 1.0
+    # style loss on the decoded x0_hat through the frozen style encoder (not a judge): 1 - cos(embedding of the
+    # decoded motion, embedding of the target), weighted like the physics terms (towards small t)
+    w_style: float = 0.0
 
     @property
     def physics(self) -> bool:
         return self.w_contact > 0 or self.w_smooth > 0
+
+    @property
+    def decodes(self) -> bool:
+        """Whether the loss needs the decoded x0_hat at all (physics terms or the style loss)."""
+        return self.physics or self.w_style > 0
 
     @property
     def out_file(self) -> str:

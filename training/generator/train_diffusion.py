@@ -58,6 +58,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--w-smooth", type=float, default=None)
     p.add_argument("--physics-weighting", choices=["alpha_bar", "threshold", "none"], default=None)
     p.add_argument("--p-drop", type=float, default=None)
+    p.add_argument("--w-style", type=float, default=None, help="style loss weight on the decoded x0_hat (frozen style "
+                   "encoder, not a judge); 0 = off")
+    p.add_argument("--export", type=Path, default=None, help="write the loadable checkpoint here instead of "
+                   "<out>/denoiser[_<config>].pt (lever trials beside the shipped set)")
+    p.add_argument("--init", type=Path, default=None, help="start a fresh run from this loadable denoiser checkpoint "
+                   "(fine-tuning; ignored when the state dir already holds a state)")
     p.add_argument("--pair-prob", type=float, default=0.0,
                    help="share of training items whose content condition comes from the same content in another "
                         "style (the dataset docstring says why); 0 = pure self-reconstruction")
@@ -87,7 +93,9 @@ class Frozen:
         return {"x": x, "mask": m, "traj": b["traj"].to(device),
                 "z0": self.vae.encode_mean(x, m),
                 "content_latent": self.vae.encode_mean(remove_root(src, self.stats), src_m),
-                "style": self.enc.embed(b["exemplar"].to(device), b["exemplar_mask"].to(device))}
+                "style": self.enc.embed(b["exemplar"].to(device), b["exemplar_mask"].to(device)),
+                # the target window's own embedding: what the style loss pulls the decoded motion towards
+                "style_target": self.enc.embed(x, m)}
 
     def joints(self, x_norm: torch.Tensor) -> torch.Tensor:
         return F.recover_from_ric(x_norm * self.std + self.mean)
@@ -106,11 +114,12 @@ def diffusion_loss(den: Denoiser, fz: Frozen, sched: NoiseSchedule, c: dict, v: 
     l_mse = torch.mean((eps - noise) ** 2)
     total = l_mse
     parts = {"mse": l_mse.item()}
-    if v.physics:
+    if v.decodes:
         ab = sched.alpha_bar(t)
         w = P.timestep_weight(ab, t, v.physics_weighting, v.physics_t_max)
         x0_hat = sched.predict_x0(x_t, t, eps)
         rec = fz.vae.decode(x0_hat, c["x"].shape[1], c["mask"])
+    if v.physics:
         q_pred, q_ref = fz.joints(rec), fz.joints(c["x"])
         if v.w_contact > 0:
             lc = (w * P.contact_loss(q_pred, q_ref, c["mask"])).mean()
@@ -120,6 +129,13 @@ def diffusion_loss(den: Denoiser, fz: Frozen, sched: NoiseSchedule, c: dict, v: 
             ls = (w * P.smoothness_loss(q_pred, q_ref, c["mask"])).mean()
             total = total + v.w_smooth * ls
             parts["smooth"] = ls.item()
+    if v.w_style > 0:
+        # only where the style condition was given: a dropped item has no style to match
+        keep = (~drop).to(w.dtype)
+        cos = (fz.enc.embed(rec, c["mask"]) * c["style_target"]).sum(-1)
+        l_style = (keep * w * (1.0 - cos)).sum() / keep.sum().clamp(min=1.0)
+        total = total + v.w_style * l_style
+        parts["style"] = l_style.item()
     parts["loss"] = total.item()
     return total, parts
 
@@ -151,7 +167,7 @@ def export(a, variant: Variant, den: Denoiser, cfg, index, vck: dict, sck: dict,
                                  vae_uid=vck["uid"], style_encoder_uid=sck["uid"])
     den.to(dev)
     payload["state_dict"] = C.half_weights(payload["state_dict"])
-    out = a.out / variant.out_file
+    out = a.export or a.out / variant.out_file
     C.atomic_save(payload, out)
     return out
 
@@ -181,7 +197,8 @@ def main(argv=None) -> int:
     t_start = time.time()
     variant = VARIANTS[a.config]
     over = {k: val for k, val in (("w_contact", a.w_contact), ("w_smooth", a.w_smooth),
-                                  ("physics_weighting", a.physics_weighting), ("p_drop", a.p_drop)) if val is not None}
+                                  ("physics_weighting", a.physics_weighting), ("p_drop", a.p_drop),
+                                  ("w_style", a.w_style)) if val is not None}
     variant = replace(variant, **over)
     state_dir = a.state_dir or Path(f"runs/generator/diffusion_{variant.name}")
     fz, vck, sck = load_frozen(a.out, device)
@@ -197,17 +214,25 @@ def main(argv=None) -> int:
     opt = torch.optim.AdamW(den.parameters(), lr=a.lr, weight_decay=1e-4)
     state = state_dir / "last.pt"
     step, extra = resume(state, den, opt, device, vck["uid"])
+    if step == 0 and a.init is not None:
+        ick = load_checkpoint(a.init, "denoiser")
+        if ick.get("vae_uid") != vck["uid"] or ick.get("style_encoder_uid") != sck["uid"]:
+            raise SystemExit(f"--init {a.init} was trained against another VAE / style encoder")
+        den.load_state_dict({k: v.float() for k, v in ick["state_dict"].items()})
+        extra = {"init": str(a.init), "init_steps": int(ick.get("meta", {}).get("steps", 0))}
+        print(f"[diffusion:{variant.name}] fine-tuning from {a.init} ({extra['init_steps']} steps)", flush=True)
+    init_rec = {k: extra[k] for k in ("init", "init_steps") if k in extra}
     wall0 = float(extra.get("wall_s", 0.0))
     # the step from which items were paired (a run may switch pairing on when it resumes)
     pair_from = extra.get("pair_from_step")
     if a.pair_prob > 0 and pair_from is None:
         pair_from = step
-    schedule = {"pair_prob": a.pair_prob, "pair_from_step": pair_from}
+    schedule = {"pair_prob": a.pair_prob, "pair_from_step": pair_from, **init_rec}
     if step:
         print(f"[diffusion:{variant.name}] resuming from {state} at step {step}", flush=True)
     print(f"[diffusion:{variant.name}] {count_parameters(den) / 1e6:.2f} M parameters, fusion {cfg.fusion}, "
           f"{len(train_ds)} clips, device {device}, variant {asdict(variant)}", flush=True)
-    log = C.CurveLog(state_dir / "curves.csv", ["loss", "mse", "contact", "smooth", "val_mse"], step)
+    log = C.CurveLog(state_dir / "curves.csv", ["loss", "mse", "contact", "smooth", "style", "val_mse"], step)
     prog = C.Progress(f"diffusion:{variant.name}", a.steps, step, a.log_every)
     gen = torch.Generator().manual_seed(a.seed * 1000 + step)
     # fixed validation batch and timesteps

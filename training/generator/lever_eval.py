@@ -1,0 +1,100 @@
+"""Short-trial evaluation of a denoiser on the VALIDATION split (levers are chosen here, never on test).
+
+    python -m training.generator.lever_eval --denoiser runs/levers/pair1/denoiser.pt --actions 48 \\
+        --guidance 0 1 --out runs/levers/pair1/val.json
+
+Actions are dataset-2 validation content clips (>= 3 s, first 10 s) x an exemplar of ANOTHER dataset-2 style
+from the validation split x a seed, the protocol of issue 14's primary figure. Reports, per guidance: SRA
+(exemplar's style recognised), leakage (the content's own style recognised), CRA and FMD against the real
+validation clips, all by the frozen evaluation network; the network never enters training or selection of
+anything but this lever table, which a person reads.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def dataset2_actions(index, n: int, seed: int = 0, split: str = "val", min_frames: int = 60, max_frames: int = 200):
+    from .evaluate import Action
+
+    rng = np.random.default_rng(seed)
+    clips = [c for c in index.clips(split) if c.dataset == "dataset-2" and index.data(c).features.shape[0] >= min_frames]
+    by_style: dict[str, list] = {}
+    for c in clips:
+        by_style.setdefault(c.style, []).append(c)
+    order = [clips[i] for i in rng.permutation(len(clips))]
+    out = []
+    for k in range(n):
+        c = order[k % len(order)]
+        styles = sorted(s for s in by_style if s != c.style)
+        s = styles[int(rng.integers(len(styles)))]
+        e = by_style[s][int(rng.integers(len(by_style[s])))]
+        out.append(Action(c.key, e.key, c.content, c.style, s, int(rng.integers(2 ** 31 - 1)),
+                          int(min(index.data(c).features.shape[0], max_frames))))
+    return out
+
+
+def main(argv=None) -> int:
+    import torch
+
+    from style_gen_node.motion import eval_nets as E
+    from style_gen_node.pipeline import GeneratorBundle
+
+    from . import common as C
+    from .evaluate import generate_set, kinematic_scores, recognition_scores
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
+    ap.add_argument("--denoiser", type=Path, default=None, help="default: <model-dir>/denoiser.pt")
+    ap.add_argument("--eval-net", type=Path, default=Path("models/eval/motion_eval_net.pt"))
+    ap.add_argument("--actions", type=int, default=48)
+    ap.add_argument("--guidance", type=float, nargs="*", default=[0.0, 1.0])
+    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=None)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    t0 = time.time()
+    index = C.load_index(None, 0, None)
+    actions = dataset2_actions(index, a.actions)
+    den = a.denoiser.resolve() if a.denoiser else (a.model_dir / "denoiser.pt").resolve()
+    import os
+    rel = os.path.relpath(den, a.model_dir.resolve())
+    bundle = GeneratorBundle.load(a.model_dir, denoiser_file=rel)
+    net, ck = E.load_eval_net(a.eval_net)
+    real = [index.data(c).features for c in index.clips("val") if c.dataset == "dataset-2"
+            and index.data(c).features.shape[0] >= 60]
+    real_emb = E.score_clips(net, real)["embedding"]
+    # the reference FMD: the real content clips themselves (the generator keeps their trajectories) against
+    # the real validation set; issue 14 asks for generated FMD <= 2x this
+    content_feats = [index.data(x.content).features[:x.frames] for x in actions]
+    real_content_fmd = E.fmd(E.score_clips(net, content_feats)["embedding"], real_emb)
+    print(f"[lever_eval] real content clips: FMD {real_content_fmd:.0f}", flush=True)
+    rows = []
+    for g in a.guidance:
+        gen = generate_set(bundle, index, actions, g, a.steps)
+        r = recognition_scores(net, ck, [x["features"] for x in gen], actions, real_emb)
+        k = kinematic_scores([x["joints"] for x in gen])
+        row = {"guidance": g, "SRA": r["SRA"], "leakage": r["SRA_content_style"], "CRA": r["CRA"], "FMD": r["FMD"],
+               **k}
+        rows.append(row)
+        print(f"[lever_eval] {den.name} lambda {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
+              f"CRA {100 * row['CRA']:.1f} % FMD {row['FMD']:.0f} FSF {row['FSF']:.4f} contact {row['contact_fraction']:.2f}",
+              flush=True)
+    res = {"denoiser": str(den), "actions": len(actions), "split": "val", "rows": rows,
+           "real_content_fmd": real_content_fmd,
+           "meta": bundle.denoiser_meta if hasattr(bundle, "denoiser_meta") else {}, "wall_s": time.time() - t0}
+    if a.out:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(res, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
