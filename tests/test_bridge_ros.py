@@ -56,8 +56,13 @@ def test_realtime_stand_trial_5s(tmp_path):
     bag = read_bag(tmp_path / "run" / "bag")
     state = bag["/g1/state"]
     stamps = state.stamp
-    # 50 Hz in simulated time, and simulated time paced to the wall clock
-    assert np.allclose(np.diff(stamps), 0.02, atol=1e-6)
+    # 50 Hz in simulated time (the reliable ground truth has every sample; /g1/state is a best-effort control
+    # stream in realtime, so the recorder may miss one now and then, but never gets one out of the period grid)
+    assert np.allclose(np.diff(bag["/g1/ground_truth"].stamp), 0.02, atol=1e-6)
+    steps = np.diff(stamps) / 0.02
+    assert np.allclose(steps, np.round(steps), atol=1e-4) and (steps >= 1 - 1e-4).all()
+    lost = int(np.round(steps).sum() - steps.size)
+    assert lost <= 0.01 * steps.size, f"{lost} of {steps.size} states lost by the recorder"
     wall = (state.t_ns - state.t_ns[0]) * 1e-9
     slope = np.polyfit(wall, stamps - stamps[0], 1)[0]
     assert slope == pytest.approx(1.0, abs=0.05)
@@ -111,7 +116,7 @@ def test_a_killed_recorder_leaves_a_bag_that_repairs(tmp_path):
     out = tmp_path / "bag"
     with Graph(tmp_path / "logs") as g:
         g.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out, "--topics", *BRIDGE_TOPICS,
-                              "--wait-publishers", *BRIDGE_TOPICS))
+                              "--wait-publishers", *BRIDGE_TOPICS, "--mode", "realtime"))
         g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "realtime"))
         assert g.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30)
         time.sleep(2.5)
@@ -119,9 +124,11 @@ def test_a_killed_recorder_leaves_a_bag_that_repairs(tmp_path):
     assert not (out / "metadata.yaml").exists()
     bag = read_bag(out)  # repairs
     assert (out / "metadata.yaml").exists()
-    n = len(bag["/g1/state"])
-    assert n >= 25, n  # at least ~0.5 s of 50 Hz state was committed before the kill
-    assert np.allclose(np.diff(bag["/g1/state"].stamp), 0.02, atol=1e-6)
+    n = len(bag["/g1/ground_truth"])
+    # the recorder commits every 0.5 s (its --flush-period), and the 2.5 s ran after the first message had
+    # arrived: at most the last flush interval (+ 0.5 s of scheduling slack) may be lost
+    assert n >= 50 * (2.5 - 0.5 - 0.5), n
+    assert np.allclose(np.diff(bag["/g1/ground_truth"].stamp), 0.02, atol=1e-6)
 
 
 def commanding_client():

@@ -4,9 +4,13 @@ Two clock modes behind one interface:
 - lockstep: every JointTargets message that answers the latest state (header.stamp = that state's time,
   or unstamped) advances the simulation by one control period (20 ms) and the new state is published;
   a message answering an older state only sets the targets. Deterministic and as fast as the CPU allows.
-- realtime: a physics thread paces 1 kHz PD steps to the wall clock and publishes state at 50 Hz; the
-  latest targets are applied whenever they arrive, and stale targets put the robot in a damped hold.
-rclpy executors cannot hold 1 kHz, so the physics loop is the bridge's own thread, not a ROS timer.
+- realtime: the simulation is paced to the wall clock. PD runs as MuJoCo position actuators, so the
+  1 kHz PD steps are taken in C, a control period's worth (or the part of it up to a target's arrival) per
+  call: the physics thread wakes once per 20 ms to publish the state, and a target callback first brings
+  the simulation up to its arrival time, so the new targets act from the step they arrived on. No Python
+  wake-up per millisecond (that loop missed 8-20 % of its ticks on 2 shared cores). The control streams
+  use best-effort keep-last QoS in this mode (``interfaces.TopicSpec.qos`` says why); stale targets put the
+  robot in a damped hold.
 """
 from __future__ import annotations
 
@@ -33,6 +37,7 @@ from style_msgs.srv import Perturb, ResetSim
 
 from g1_robot import JOINT_NAMES
 from styleg1_bringup.interfaces import READY_LINE, TOPICS
+from styleg1_bringup.realtime import parse_priority, prepare_process, raise_thread_priority
 from g1_sim_bridge.model import ModelConfig
 from g1_sim_bridge.ros_convert import reference_frame_pose, wxyz_to_xyzw, xyzw_to_wxyz
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig, SimStatus
@@ -44,24 +49,53 @@ def to_stamp(t: float) -> Time:
     return Time(sec=sec, nanosec=nsec)
 
 
+def percentiles_ms(values_s) -> dict:
+    """p50 / p99 / max in milliseconds of a list of durations in seconds ({} when empty)."""
+    if len(values_s) == 0:
+        return {}
+    e = np.asarray(values_s, dtype=np.float64) * 1e3
+    return {"n": int(e.size), "p50_ms": float(np.percentile(e, 50)), "p99_ms": float(np.percentile(e, 99)),
+            "max_ms": float(e.max())}
+
+
 class TickStats:
-    """Lateness of each 1 kHz tick against its ideal wall-clock schedule (realtime mode)."""
+    """How well the realtime physics holds the wall clock.
+
+    For every physics step the bridge knows when it was due (t0 + k dt) and when the state that contains it
+    was published; the *period error* of a 20 ms publication is |actual interval - 20 ms|. A PD step is
+    *missed* when the physics reached it more than one PD period after it was due, i.e. a state or a
+    target application would have been at least one step late.
+    """
 
     def __init__(self) -> None:
-        self.errors_ms: list[float] = []
+        self.period_errors: list[float] = []   # s, |interval between state publications - control period|
+        self.lag: list[float] = []             # s, wall time past the due time of the last step of each chunk
+        self.steps = 0
         self.missed = 0
+        self._last_pub: float | None = None
 
-    def add(self, lateness_s: float, period_s: float) -> None:
-        self.errors_ms.append(lateness_s * 1e3)
-        if lateness_s > period_s:
-            self.missed += 1
+    def chunk(self, n_steps: int, lateness_s: float, dt: float) -> None:
+        """n physics steps taken in one call; the last of them was due ``lateness_s`` ago."""
+        self.steps += n_steps
+        self.lag.append(lateness_s)
+        if lateness_s > dt:
+            # every step of the chunk that was due more than one period before this call
+            self.missed += min(n_steps, int(lateness_s / dt))
+
+    def published(self, wall: float, period: float) -> None:
+        if self._last_pub is not None:
+            self.period_errors.append(abs((wall - self._last_pub) - period))
+        self._last_pub = wall
 
     def summary(self) -> dict:
-        if not self.errors_ms:
+        if not self.steps:
             return {"ticks": 0}
-        e = np.abs(np.asarray(self.errors_ms))
-        return {"ticks": len(e), "missed": self.missed, "p50_ms": float(np.percentile(e, 50)),
-                "p99_ms": float(np.percentile(e, 99)), "max_ms": float(e.max())}
+        pe = percentiles_ms(self.period_errors)
+        lag = percentiles_ms(self.lag)
+        return {"ticks": self.steps, "missed": self.missed, "missed_fraction": self.missed / self.steps,
+                "p50_ms": pe.get("p50_ms"), "p99_ms": pe.get("p99_ms"), "max_ms": pe.get("max_ms"),
+                "publications": pe.get("n", 0) + 1,
+                "lag_p50_ms": lag.get("p50_ms"), "lag_p99_ms": lag.get("p99_ms"), "lag_max_ms": lag.get("max_ms")}
 
 
 class G1BridgeNode(Node):
@@ -69,17 +103,19 @@ class G1BridgeNode(Node):
         super().__init__("g1_sim_bridge")
         self.args = args
         self.lock = threading.RLock()
-        self.sim = G1Sim(SimConfig(model=ModelConfig(timestep=1.0 / args.pd_rate, gain_set=args.gain_set)))
+        self.sim = G1Sim(SimConfig(model=ModelConfig(timestep=1.0 / args.pd_rate, gain_set=args.gain_set),
+                                   control_period=args.control_period))
         if args.randomize_seed >= 0:
             self.sim.randomize(args.randomize_seed)
-        pub = lambda cls, name: self.create_publisher(cls, name, TOPICS[name].qos())  # noqa: E731
+        qos = lambda name: TOPICS[name].qos(args.mode)  # noqa: E731
+        pub = lambda cls, name: self.create_publisher(cls, name, qos(name))  # noqa: E731
         self.pub_state = pub(RobotState, "/g1/state")
         self.pub_js = pub(JointState, "/g1/joint_states")
         self.pub_imu = pub(Imu, "/g1/imu")
         self.pub_gt = pub(Odometry, "/g1/ground_truth")
         self.pub_contacts = pub(FootContacts, "/g1/contacts")
         self.pub_clock = pub(Clock, "/clock")
-        self.create_subscription(JointTargets, "/g1/joint_targets", self.on_targets, TOPICS["/g1/joint_targets"].qos())
+        self.create_subscription(JointTargets, "/g1/joint_targets", self.on_targets, qos("/g1/joint_targets"))
         self.create_service(ResetSim, "/g1/reset", self.on_reset)
         self.create_service(Perturb, "/g1/perturb", self.on_perturb)
         self.commands = 0
@@ -87,6 +123,11 @@ class G1BridgeNode(Node):
         self._commands_since_reset = 0
         self._last_error_log = 0.0
         self.tick_stats = TickStats()
+        self._t0_wall: float | None = None      # realtime: wall time of physics step 0 of the current anchor
+        self._anchor_step = 0                  # sim step at that wall time
+        self._published_wall: dict[int, float] = {}  # sim step of a published state -> its wall time
+        self.state_to_command: list[float] = []      # s, state publication -> the command answering it arrives
+        self._publish_every = max(1, round(args.control_period / self.sim.dt))
         self._stop = threading.Event()
         self.crashed = False
         self.stale_answers = 0  # lockstep commands that answered an older state (applied, not stepped)
@@ -104,7 +145,21 @@ class G1BridgeNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def on_targets(self, msg: JointTargets) -> None:
+        arrived = time.perf_counter()
         with self.lock:
+            if self.args.mode == "realtime":
+                # the targets act from the step they arrived on: bring the physics up to now first
+                self._catch_up(arrived)
+                stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                if stamp > self.sim.sim_time + 0.1:
+                    # answers a state of the clock before the last reset (in flight while it happened): a
+                    # command for a robot that is no longer in that pose
+                    self.stale_answers += 1
+                    return
+                stamp_step = int(round(stamp / self.sim.dt))
+                sent = self._published_wall.get(stamp_step)
+                if sent is not None and self.commands > 0:
+                    self.state_to_command.append(arrived - sent)
             try:
                 self.sim.set_targets(msg.positions, msg.velocities, msg.kp, msg.kd,
                                      list(msg.joint_names) or None, msg.sequence)
@@ -117,6 +172,7 @@ class G1BridgeNode(Node):
             if self.commands == 0:
                 # loop figures cover the commanded trial, not the start-up of the other processes
                 self.tick_stats = TickStats()
+                self.state_to_command = []
                 self._t_start_wall, self._t_start_cpu = time.monotonic(), time.process_time()
             self.commands += 1
             self._commands_since_reset += 1
@@ -155,6 +211,7 @@ class G1BridgeNode(Node):
                 self.get_logger().error(res.message)
                 return res
             self._commands_since_reset = 0
+            self._reanchor(time.perf_counter())
             res.success = True
             res.message = f"reset to mode {req.mode}" + (f", randomization seed {req.seed}" if req.randomize else "")
             self.get_logger().info(res.message)
@@ -241,6 +298,7 @@ class G1BridgeNode(Node):
 
     # ------------------------------------------------------------------ realtime loop
     def _realtime_loop(self) -> None:
+        self.get_logger().info(f"physics thread: {raise_thread_priority(self.args.rt_priority)}")
         try:
             self._paced_steps()
         except Exception as e:  # noqa: BLE001 - the loop must not die silently
@@ -248,26 +306,60 @@ class G1BridgeNode(Node):
             self.crashed = True
             self._stop.set()
 
+    def _reanchor(self, now: float) -> None:
+        """Tie the current sim step to the wall time ``now`` (start, reset, or after a long stall)."""
+        self._t0_wall, self._anchor_step = now, self.sim.step_count
+        self._published_wall.clear()
+
+    def _due_step(self, now: float) -> int:
+        return self._anchor_step + int((now - self._t0_wall) / self.sim.dt)
+
+    def _catch_up(self, now: float) -> None:
+        """Step the physics to the step due at wall time ``now``: in C, one call per stretch between two
+        state publications (which happen at every multiple of the control period the physics passes)."""
+        if self._t0_wall is None:
+            return
+        due = self._due_step(now)
+        if (due - self.sim.step_count) * self.sim.dt > 0.5:
+            # the machine stalled for longer than a blink: re-anchor instead of sprinting to catch up
+            self.get_logger().warning(f"physics fell {(due - self.sim.step_count) * self.sim.dt * 1e3:.0f} ms "
+                                      f"behind the wall clock: re-anchoring")
+            self._reanchor(now)
+            return
+        every = self._publish_every
+        while self.sim.step_count < due:
+            start = self.sim.step_count
+            stop = min(due, (start // every + 1) * every)
+            lateness = now - (self._t0_wall + (stop - self._anchor_step) * self.sim.dt)
+            self.sim.step(stop - start)
+            if self.sim.step_count < start:  # the simulator reset itself (blow-up): restart the clock there
+                self._reanchor(time.perf_counter())
+                self._log_events()
+                self.publish_all()
+                return
+            self.tick_stats.chunk(stop - start, lateness, self.sim.dt)
+            if self.sim.step_count % every == 0:
+                self._log_events()
+                self.publish_all()
+                wall = time.perf_counter()
+                self.tick_stats.published(wall, self.args.control_period)
+                self._published_wall[self.sim.step_count] = wall
+                if len(self._published_wall) > 64:
+                    for k in sorted(self._published_wall)[:-32]:
+                        del self._published_wall[k]
+
     def _paced_steps(self) -> None:
-        dt = self.sim.dt
-        publish_every = max(1, round(self.args.control_period / dt))
-        t0 = time.perf_counter()
-        k = 0
+        with self.lock:
+            self._reanchor(time.perf_counter())
         while not self._stop.is_set():
-            target = t0 + k * dt
-            now = time.perf_counter()
-            if target > now:
-                time.sleep(target - now)
-                now = time.perf_counter()
-            self.tick_stats.add(now - target, dt)
-            if now - target > 0.1:  # fell far behind (machine stalled): re-anchor instead of sprinting
-                t0, k = now, 0
             with self.lock:
-                self.sim.step(1)
-                if self.sim.step_count % publish_every == 0:
-                    self._log_events()
-                    self.publish_all()
-            k += 1
+                next_pub = (self.sim.step_count // self._publish_every + 1) * self._publish_every
+                wake_at = self._t0_wall + (next_pub - self._anchor_step) * self.sim.dt
+            delay = wake_at - time.perf_counter()
+            if delay > 0:
+                self._stop.wait(delay)
+            with self.lock:
+                self._catch_up(time.perf_counter())
 
     def start(self) -> None:
         if self.args.mode == "realtime":
@@ -283,6 +375,7 @@ class G1BridgeNode(Node):
             "stale_answers": self.stale_answers,
             "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9),
             "commands": self.commands, "rejected": self.rejected, "ticks": self.tick_stats.summary(),
+            "state_to_command": percentiles_ms(self.state_to_command),
         }
         return stats
 
@@ -291,17 +384,26 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="g1_sim_bridge", description=__doc__.splitlines()[0])
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--pd-rate", type=float, default=1000.0, help="PD / physics rate, Hz")
-    ap.add_argument("--control-period", type=float, default=0.02, help="s advanced per command (lockstep)")
+    ap.add_argument("--control-period", type=float, default=0.02,
+                    help="s: advanced per command (lockstep), state publication period (realtime), and the "
+                         "simulator's stale-target period")
     ap.add_argument("--gain-set", default="stiff", help="default PD gains (robot table gain set)")
     ap.add_argument("--randomize-seed", type=int, default=-1, help=">= 0: domain randomisation draw")
+    ap.add_argument("--rt-priority", type=parse_priority, default=parse_priority("auto"),
+                    help="realtime: SCHED_FIFO priority of the physics thread (1-99, 'auto' = 20, 'off'); falls back "
+                         "to nice -5, then to normal priority, where the OS refuses (styleg1_bringup.realtime)")
+    ap.add_argument("--cpus", type=int, nargs="*", default=None, help="pin the bridge process to these CPUs")
     ap.add_argument("--stats-out", type=Path, default=None, help="write loop timing / CPU figures (JSON) at exit")
     return ap.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
+    placement = prepare_process(args.cpus) if args.mode == "realtime" else []
     rclpy.init()
     node = G1BridgeNode(args)
+    if placement:
+        node.get_logger().info("process placement: " + "; ".join(placement))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     stop = threading.Event()

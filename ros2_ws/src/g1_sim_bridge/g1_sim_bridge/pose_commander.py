@@ -28,9 +28,9 @@ class PoseCommander(Node):
         self.pose = robot_table().default_pose.tolist()
         self.seq = 0
         self.last_step = -1
-        self.pub = self.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
+        self.pub = self.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos(args.mode))
         if args.mode == "lockstep":
-            self.create_subscription(RobotState, "/g1/state", self.on_state, TOPICS["/g1/state"].qos())
+            self.create_subscription(RobotState, "/g1/state", self.on_state, TOPICS["/g1/state"].qos(args.mode))
         else:
             self.create_timer(args.period, lambda: self.listeners_ready() and self.send())
 

@@ -24,6 +24,14 @@ class _AnyDone:
         return any(f.done() for f in self.futs)
 
 
+class _Flag:
+    def __init__(self, fn) -> None:
+        self.fn = fn
+
+    def done(self) -> bool:
+        return bool(self.fn())
+
+
 class GraphClient:
     def __init__(self, name: str = "styleg1_client"):
         import rclpy
@@ -90,17 +98,37 @@ class GraphClient:
     def run_action(self, action_type, name: str, goal, timeout: float = 600.0, feedback=None,
                    abort: Abort | None = None):
         """Send a goal and wait for its result; resends a goal that discovery lost (no answer in 10 s)."""
+        import uuid
+
         from rclpy.action import ActionClient
+        from rclpy.action.client import ClientGoalHandle
+        from unique_identifier_msgs.msg import UUID
+
+        GoalResponse = action_type.Impl.SendGoalService.Response
 
         cli = self._clients.get(name) or ActionClient(self.node, action_type, name)
         self._clients[name] = cli
         if not cli.wait_for_server(timeout_sec=30.0):
             raise TimeoutError(f"action server {name} is not available")
         handle = None
+        # The goal id is ours, so a goal whose *response* was lost (a server that matched our request writer
+        # before our response reader) is still recognised by its feedback: then we ask for its result
+        # instead of sending a second goal, which would run the whole trial again once the first ends.
+        seen: set[bytes] = set()
+
+        def on_feedback(fb_msg) -> None:
+            seen.add(bytes(fb_msg.goal_id.uuid))
+            if feedback is not None:
+                feedback(fb_msg)
+
         for _ in range(3):
-            fut = cli.send_goal_async(goal, feedback_callback=feedback)
-            if self._wait(fut, 10.0, abort):
-                handle = fut.result()
+            goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+            fut = cli.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
+            if self._wait(_AnyDone([fut, _Flag(lambda: bytes(goal_id.uuid) in seen)]), 10.0, abort):
+                if fut.done():
+                    handle = fut.result()
+                else:  # running (its feedback arrives) although its acceptance never reached us
+                    handle = ClientGoalHandle(cli, goal_id, GoalResponse(accepted=True))
                 break
         if handle is None:
             raise TimeoutError(f"action server {name} never answered the goal")

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -76,13 +77,16 @@ class MainJob:
     def spec(self, name: str, bag: Path | None = None) -> NodeSpec:
         extra = self.node_args.get(name, [])
         if name == "trial_recorder":
-            return python_module(name, "styleg1_bringup.recorder", "--out", bag, "--wait-publishers",
-                                 *BRIDGE_TOPICS, *extra)
+            return python_module(name, "styleg1_bringup.recorder", "--out", bag, "--mode", self.mode,
+                                 "--wait-publishers", *BRIDGE_TOPICS, *extra)
         if name == "g1_sim_bridge":
             return python_module(name, "g1_sim_bridge.node", "--mode", self.mode, "--stats-out",
                                  self.out / "bridge_stats.json", *extra)
         module = {"style_gen_node": "style_gen_node.node", "retarget_node": "retarget_node.node",
                   "tracker_node": "tracker_node.node"}[name]
+        if name == "tracker_node":
+            return python_module(name, module, "--mode", self.mode, "--stats-out", self.out / "tracker_stats.json",
+                                 *extra)
         return python_module(name, module, *extra)
 
     def _start_recorder(self) -> None:
@@ -235,38 +239,65 @@ class MainJob:
         return o
 
 
+class Stopped(Exception):
+    """The main job was asked to stop (SIGTERM / SIGINT): its nodes are stopped and the summary written."""
+
+
+def _raise_stopped(signum, _frame) -> None:
+    raise Stopped(f"stopped by {signal.Signals(signum).name}")
+
+
 def run(args: argparse.Namespace) -> dict:
+    """The main job. Whatever happens (a node error, a stage timeout, SIGTERM), the graph is stopped and
+    ``summary.json`` says how far it got and why it ended."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=False)
     t_all = time.monotonic()
     summary: dict = {"content": args.content, "style": args.style, "guidance_scale": args.guidance, "seed": args.seed,
-                     "clock_mode": "realtime" if args.realtime else "lockstep"}
-    with MainJob(out, realtime=args.realtime) as job:
-        timings = {"start_graph_s": job.start()}
-        o = job.trial(args.content, args.style, args.guidance, args.seed, args.steps, args.duration)
-        time.sleep(0.3)  # let the recorder drain what is in flight
-        summary["exit_codes"] = job.close()
+                     "clock_mode": "realtime" if args.realtime else "lockstep", "success": False, "reason": ""}
+    timings: dict = {}
+    o = TrialOutcome(False, "")
+    try:
+        with MainJob(out, realtime=args.realtime, node_args=getattr(args, "node_args", None)) as job:
+            try:
+                timings["start_graph_s"] = job.start()
+                o = job.trial(args.content, args.style, args.guidance, args.seed, args.steps, args.duration,
+                              track_timeout=args.track_timeout)
+                time.sleep(0.3)  # let the recorder drain what is in flight
+            finally:
+                summary["exit_codes"] = job.close()
+    except (Stopped, KeyboardInterrupt, RuntimeError, TimeoutError) as e:
+        o.success, o.reason = False, o.reason or f"main job: {e}"
+        print(f"[demo] FAILED: {o.reason}", flush=True)
     timings.update(o.timings)
     summary.update({"stages": o.stages, "success": o.success, "reason": o.reason, "tracking_error": o.tracking_error,
                     "tracked_s": o.tracked_s})
     t = time.monotonic()
     from styleg1_bringup.analysis import bag_report
 
-    rep = bag_report(out / "bag", out, video=not args.no_video)
-    for k in ("reference_metrics", "executed_metrics", "video", "plot", "robot"):
-        if k in rep:
-            summary[k] = rep[k]
+    try:
+        rep = bag_report(out / "bag", out, video=not args.no_video)
+        for k in ("reference_metrics", "executed_metrics", "video", "plot", "robot"):
+            if k in rep:
+                summary[k] = rep[k]
+    except Exception as e:  # noqa: BLE001 - a bag that cannot be analysed must not lose the summary
+        summary["report_error"] = f"{type(e).__name__}: {e}"
     timings["report_s"] = time.monotonic() - t
     timings["total_s"] = time.monotonic() - t_all
     summary["timings"] = timings
     bridge = out / "bridge_stats.json"
     stats = json.loads(bridge.read_text()) if bridge.is_file() else {}
-    summary["bridge"] = {k: stats.get(k) for k in ("mode", "sim_time_s", "commands", "rejected")}
+    summary["bridge"] = {k: stats.get(k) for k in ("mode", "sim_time_s", "commands", "rejected", "cpu_share", "ticks",
+                                                   "state_to_command")}
+    tracker = out / "tracker_stats.json"
+    tstats = json.loads(tracker.read_text()) if tracker.is_file() else {}
+    if tstats.get("trials"):
+        summary["tracker_latency"] = tstats["trials"][-1].get("latency")
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="styleg1_bringup.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--content", default=DEFAULT_CONTENT, help="library id, data-set clip name, or BVH path")
     ap.add_argument("--style", default=DEFAULT_STYLE, help="library style id, or a BVH exemplar path")
@@ -278,8 +309,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--strict", action="store_true", help="exit 1 when the trial fails (default: 0 once the report is written)")
+    ap.add_argument("--track-timeout", type=float, default=900.0, help="s of wall time the tracking stage may take")
     args = ap.parse_args(argv)
     args.out = args.out or Path("runs") / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    signal.signal(signal.SIGTERM, _raise_stopped)
+    signal.signal(signal.SIGINT, _raise_stopped)
     print(f"[demo] ROS domain {os.environ.get('ROS_DOMAIN_ID')}, run folder {args.out}", flush=True)
     summary = run(args)
     print(json.dumps({k: summary[k] for k in ("stages", "success", "reason", "tracking_error", "timings")

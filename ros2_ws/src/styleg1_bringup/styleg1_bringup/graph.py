@@ -2,7 +2,9 @@
 
 There is no `ros2 launch` on PyPI. Each node prints a READY line on stdout once it serves; the graph
 copies every process's output to a log file, waits for that line (or any other), and on stop sends SIGINT,
-then SIGTERM, then SIGKILL. Each process has its own session so a stray signal reaches only it.
+then SIGTERM, then SIGKILL. Each process has its own session so a stray signal reaches only it; on Linux
+each also asks the kernel for SIGTERM when the process that started it dies (PR_SET_PDEATHSIG), so a
+killed main job or test runner leaves no node running behind it.
 """
 from __future__ import annotations
 
@@ -26,6 +28,17 @@ class NodeSpec:
     env: dict[str, str] = field(default_factory=dict)
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the parent dies (Linux only; elsewhere a no-op)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+        except OSError:
+            pass
+
+
 def python_module(name: str, module: str, *args: str, **kw) -> NodeSpec:
     return NodeSpec(name, [sys.executable, "-u", "-m", module, *map(str, args)], **kw)
 
@@ -41,7 +54,8 @@ class NodeProcess:
         env["PYTHONUNBUFFERED"] = "1"
         self.log = open(self.log_path, "a", buffering=1)
         self.proc = subprocess.Popen(spec.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=env, text=True, start_new_session=True)
+                                     env=env, text=True, start_new_session=True,
+                                     preexec_fn=_die_with_parent)
         self._reader = threading.Thread(target=self._pump, daemon=True, name=f"log-{spec.name}")
         self._reader.start()
 

@@ -18,15 +18,37 @@ class TopicSpec:
     depth: int = 10
     reliable: bool = True
     transient_local: bool = False
+    control: bool = False    # a control-loop stream: best effort, keep last, shallow in realtime (see below)
 
-    def qos(self):
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    def qos(self, mode: str = "lockstep", depth: int | None = None):
+        """The QoS of this topic for a clock mode ("lockstep" or "realtime").
 
+        A control loop on the wall clock wants the newest sample, not a complete history: a reliable
+        stream that loses one sample holds every later one back until the retransmission (measured: holes of
+        75-1300 ms in a 50 Hz stream on 2 loaded cores), and stale data is worse than lost data. So the
+        control streams are best effort, keep last ``REALTIME_CONTROL_DEPTH`` in realtime. Lockstep advances
+        one period per command and so needs every command: reliable with a deep history there. A best-effort
+        reader matches both, so monitors that only watch may always ask for best effort.
+
+        ``depth`` overrides the history depth: a recorder keeps a deep *reader* history even on a best-effort
+        stream, so that its own slowness (writing a bag) does not overwrite samples it has not taken yet.
+        """
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        if mode not in CLOCK_MODES:
+            raise ValueError(f"unknown clock mode {mode!r}; expected one of {CLOCK_MODES}")
+        if self.control and mode == "realtime":
+            return QoSProfile(depth=depth or REALTIME_CONTROL_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                              reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
         return QoSProfile(
-            depth=self.depth,
+            depth=depth or self.depth,
+            history=HistoryPolicy.KEEP_LAST,
             reliability=ReliabilityPolicy.RELIABLE if self.reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if self.transient_local else DurabilityPolicy.VOLATILE,
         )
+
+    def is_best_effort(self, mode: str = "lockstep") -> bool:
+        return (self.control and mode == "realtime") or not self.reliable
 
     def msg_class(self):
         pkg, kind, name = self.msgtype.split("/")
@@ -37,13 +59,15 @@ class TopicSpec:
 # a reliable writer drops the oldest unacknowledged samples once a slower reader (the recorder writing
 # sqlite on a loaded machine) is more than `depth` behind. 1000 samples is 20 s of 50 Hz data.
 STREAM_DEPTH = 1000
+CLOCK_MODES = ("lockstep", "realtime")
+REALTIME_CONTROL_DEPTH = 2  # keep last 2: the newest state / command, one in reserve for a reader mid-take
 
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec("/style_gen/motion", "style_msgs/msg/HumanMotion", depth=5),
     TopicSpec("/reference", "style_msgs/msg/RobotReference", depth=1, transient_local=True),
     TopicSpec("/tracker/status", "style_msgs/msg/TrackingStatus", depth=STREAM_DEPTH),
-    TopicSpec("/g1/joint_targets", "style_msgs/msg/JointTargets", depth=STREAM_DEPTH),
-    TopicSpec("/g1/state", "style_msgs/msg/RobotState", depth=STREAM_DEPTH),
+    TopicSpec("/g1/joint_targets", "style_msgs/msg/JointTargets", depth=STREAM_DEPTH, control=True),
+    TopicSpec("/g1/state", "style_msgs/msg/RobotState", depth=STREAM_DEPTH, control=True),
     TopicSpec("/g1/joint_states", "sensor_msgs/msg/JointState", depth=STREAM_DEPTH),
     TopicSpec("/g1/imu", "sensor_msgs/msg/Imu", depth=STREAM_DEPTH),
     TopicSpec("/g1/ground_truth", "nav_msgs/msg/Odometry", depth=STREAM_DEPTH),

@@ -19,13 +19,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from styleg1_bringup.bag import BagWriter
-from styleg1_bringup.interfaces import READY_LINE, TOPICS
+from styleg1_bringup.interfaces import CLOCK_MODES, READY_LINE, STREAM_DEPTH, TOPICS
 
 MATCHED_LINE = "STYLEG1_MATCHED"
 
 
 class Recorder(Node):
-    def __init__(self, out: Path, topics: list[str], flush_period: float):
+    def __init__(self, out: Path, topics: list[str], flush_period: float, mode: str = "lockstep"):
         super().__init__("trial_recorder")
         self.bag = BagWriter(out, flush_period=flush_period)
         self.topics = topics
@@ -34,7 +34,10 @@ class Recorder(Node):
         for name in topics:
             spec = TOPICS[name]
             self.bag.add_topic(name, spec.msgtype)
-            self.create_subscription(spec.msg_class(), name, self._make_cb(name), spec.qos(), raw=True)
+            # the writer's QoS for this clock mode: in realtime the control streams are best effort, which a
+            # reliable reader would not even match, and a recorder must never hold a control loop back
+            self.create_subscription(spec.msg_class(), name, self._make_cb(name), spec.qos(mode, depth=max(spec.depth, STREAM_DEPTH)),
+                                     raw=True)
 
     def _make_cb(self, topic: str):
         def cb(data: bytes) -> None:
@@ -59,13 +62,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wait-publishers", nargs="*", default=[],
                     help=f"print '{MATCHED_LINE}' once a message arrived on each of these topics")
     ap.add_argument("--flush-period", type=float, default=0.5)
+    ap.add_argument("--mode", choices=CLOCK_MODES, default="lockstep", help="the bridge's clock mode (sets the QoS)")
     args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
     unknown = [t for t in args.topics + args.wait_publishers if t not in TOPICS]
     if unknown:
         print(f"unknown topics {unknown}; known: {sorted(TOPICS)}", file=sys.stderr)
         return 2
     rclpy.init()
-    node = Recorder(args.out, args.topics, args.flush_period)
+    node = Recorder(args.out, args.topics, args.flush_period, args.mode)
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     stop = threading.Event()

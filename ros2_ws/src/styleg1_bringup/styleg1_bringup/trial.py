@@ -39,7 +39,7 @@ class TrialResult:
 class ClockWatcher:
     """Follows /clock from inside the trial process (its own rclpy context)."""
 
-    def __init__(self) -> None:
+    def __init__(self, mode: str = "lockstep") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
@@ -53,7 +53,7 @@ class ClockWatcher:
         self.received = 0
         self.first_commanded: float | None = None  # sim time of the first state that answers a command
         self.node.create_subscription(Clock, "/clock", self._on_clock, TOPICS["/clock"].qos())
-        self.node.create_subscription(RobotState, "/g1/state", self._on_state, TOPICS["/g1/state"].qos())
+        self.node.create_subscription(RobotState, "/g1/state", self._on_state, TOPICS["/g1/state"].qos(mode))
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self._stop = threading.Event()
@@ -105,10 +105,10 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
         # The monitor subscribes before the bridge exists, and the commander starts only once both the
         # recorder and the monitor have received the bridge's (re-announced) first state: a lockstep trial
         # runs faster than DDS discovery, so nothing may start before everyone listens.
-        watcher = ClockWatcher()
+        watcher = ClockWatcher(mode)
         try:
             graph.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out / "bag",
-                                      "--topics", *topics, "--wait-publishers", *BRIDGE_TOPICS))
+                                      "--topics", *topics, "--wait-publishers", *BRIDGE_TOPICS, "--mode", mode))
             graph.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", mode, "--stats-out",
                                       out / "bridge_stats.json", "--randomize-seed", randomize_seed))
             if not graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30.0):

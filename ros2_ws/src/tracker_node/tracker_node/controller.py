@@ -101,7 +101,8 @@ class TrackingController:
         assert self.bank is not None, "start() first"
         ref, dt = self.ref, self.cfg.control_dt
         tr = t - self.t0
-        frame = int(min(round(tr * ref.fps), ref.num_frames - 1))
+        # a state stamped before the start (tr < 0) must not give a negative index (unsigned message fields)
+        frame = int(np.clip(round(tr * ref.fps), 0, ref.num_frames - 1))
         progress = float(np.clip(tr / ref.duration, 0.0, 1.0)) if ref.duration > 0 else 1.0
         err = float(np.mean(self.errors)) if self.errors else 0.0
         if robot_status in (2, 3):

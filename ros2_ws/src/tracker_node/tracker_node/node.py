@@ -7,7 +7,9 @@ has arrived for more than 3 control periods, and ends the trial if the state sta
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import traceback
 import signal
 import sys
 import threading
@@ -28,7 +30,8 @@ from builtin_interfaces.msg import Time
 
 from g1_robot import JOINT_NAMES, repo_root
 from styleg1_bringup.interfaces import READY_LINE, TOPICS
-from tracker_node.controller import Mode, TrackingController
+from styleg1_bringup.realtime import lower_nice, parse_priority, prepare_process, raise_thread_priority
+from tracker_node.controller import Command, Mode, TrackingController
 from tracker_node.reference import ReferenceArrays
 
 DEFAULT_POLICY = "models/tracker/walk_generalist/policy.pt"
@@ -95,9 +98,59 @@ class Trial:
         self.frames_tracked = 0
         self.sim_t0 = None
         self.sim_t = None
+        self.ignored_states = 0  # states from before the trial's reset, or older than the last one
+
+
+class LatencyStats:
+    """Wall-clock figures of the control path, as the tracker sees it (realtime mode is where they matter).
+
+    * ``compute``: state callback entered -> joint targets published (observation, policy, safety rules);
+    * ``state_gap``: wall time between two consecutive robot states (20 ms when the stream is healthy; a
+      hole in the stream shows up here as a gap of several periods);
+    * ``state_age``: how late each state arrived against the bridge's clock, i.e. its wall arrival time
+      minus its stamp, less the smallest such offset of the trial (the clock offset). The floor is the
+      fastest delivery seen, so this is the delay added on top of it.
+    """
+
+    def __init__(self) -> None:
+        self.compute: list[float] = []
+        self.gap: list[float] = []
+        self.offsets: list[float] = []
+        self._last: float | None = None
+
+    def state(self, wall: float, stamp: float) -> None:
+        if self._last is not None:
+            self.gap.append(wall - self._last)
+        self._last = wall
+        self.offsets.append(wall - stamp)
+
+    def summary(self) -> dict:
+        def pct(v) -> dict:
+            if not len(v):
+                return {}
+            a = np.asarray(v) * 1e3
+            return {"n": int(a.size), "p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)),
+                    "max_ms": float(a.max())}
+        off = np.asarray(self.offsets)
+        return {"compute": pct(self.compute), "state_gap": pct(self.gap),
+                "state_age": pct(off - off.min()) if off.size else {}}
+
+
+def static_reference(ref: ReferenceArrays, duration_s: float) -> ReferenceArrays:
+    """The last frame of ``ref`` held still for ``duration_s``: what the policy tracks while settling."""
+    T = max(2, int(round(duration_s * ref.fps)))
+    rep = lambda a: np.repeat(np.asarray(a)[-1:], T, axis=0)  # noqa: E731
+    return ReferenceArrays(fps=ref.fps, root_position=rep(ref.root_position), root_orientation=rep(ref.root_orientation),
+                           joint_positions=rep(ref.joint_positions),
+                           joint_velocities=np.zeros((T, ref.joint_velocities.shape[1])),
+                           root_linear_velocity_b=np.zeros((T, 3)), root_angular_velocity_b=np.zeros((T, 3)),
+                           foot_contacts=np.ones((T, 2)), end_effector_positions=rep(ref.end_effector_positions),
+                           name=f"{ref.name}:settle")
 
 
 class TrackerNode(Node):
+    IDLE_SETTLE_S = 3.0
+
     def __init__(self, args: argparse.Namespace):
         super().__init__("tracker_node")
         self.args = args
@@ -115,9 +168,18 @@ class TrackerNode(Node):
         self.seq = 0
         self.last_state_wall = time.monotonic()
         self.stale_reported = False
-        self.pub_targets = self.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
+        self.latency = LatencyStats()
+        self.resetting = False       # a goal's reset is in flight
+        self._idle_last_t = 0.0      # bridge time of the last state answered by the idle hold
+        self._idle_from = None       # (bridge time, pose) of the start of the current idle stretch
+        self._settling = False
+        self.idle_ticks = 0
+        self.trials: list[dict] = []  # outcome and latency figures of every trial (written by --stats-out)
+        self.pub_targets = self.create_publisher(JointTargets, "/g1/joint_targets",
+                                                 TOPICS["/g1/joint_targets"].qos(args.mode))
         self.pub_status = self.create_publisher(TrackingStatus, "/tracker/status", TOPICS["/tracker/status"].qos())
-        self.create_subscription(RobotState, "/g1/state", self.on_state, TOPICS["/g1/state"].qos(), callback_group=self.cb)
+        self.create_subscription(RobotState, "/g1/state", self.on_state, TOPICS["/g1/state"].qos(args.mode),
+                                 callback_group=self.cb)
         self.reset_client = self.create_client(ResetSim, "/g1/reset", callback_group=self.cb)
         self.action = ActionServer(self, TrackReference, "/tracker/track", execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
@@ -135,6 +197,14 @@ class TrackerNode(Node):
         return GoalResponse.ACCEPT
 
     def execute(self, goal_handle):
+        try:
+            return self._execute(goal_handle)
+        finally:
+            with self.lock:
+                self.resetting = False
+                self._idle_from = None  # the next idle stretch blends from this trial's last target
+
+    def _execute(self, goal_handle):
         req = goal_handle.request
         result = TrackReference.Result()
         try:
@@ -146,15 +216,23 @@ class TrackerNode(Node):
             self.get_logger().error(result.reason)
             goal_handle.abort()
             return result
+        reset_wall = None
         if req.reset_to_start:
+            with self.lock:
+                # keep the robot commanded until the reset lands, but answer no state of the reset pose
+                # (its clock restarts, so those are the states stamped earlier than the last one seen)
+                self.resetting = True
             ok, msg = self._reset_to(req.reference, int(req.start_frame))
             if not ok:
                 result.success, result.reason = False, f"reset failed: {msg}"
                 goal_handle.abort()
                 return result
+            reset_wall = time.monotonic()
         trial = Trial(ref, int(req.start_frame))
+        trial.reset_wall = reset_wall
         with self.lock:
             self.trial = trial
+            self.latency = LatencyStats()
             self.last_state_wall = time.monotonic()
             self.stale_reported = False
         self.get_logger().info(f"tracking '{ref.name}' ({ref.duration:.1f} s) from frame {req.start_frame}")
@@ -166,8 +244,10 @@ class TrackerNode(Node):
             if time.monotonic() > deadline:
                 self._finish(trial, False, "wall-clock timeout")
                 break
-            fb = TrackReference.Feedback(progress=trial.progress, frame=trial.frame, tracking_error=trial.error)
-            goal_handle.publish_feedback(fb)
+            try:
+                goal_handle.publish_feedback(self._feedback(trial))
+            except Exception as e:  # noqa: BLE001 - a feedback that cannot be filled must not kill the trial
+                self._fail(trial, "feedback", e)
         result.success, result.reason = trial.success, trial.reason
         result.tracking_error = trial.error
         result.frames_tracked = trial.frames_tracked
@@ -178,8 +258,31 @@ class TrackerNode(Node):
             goal_handle.succeed()
         else:
             goal_handle.abort()
-        self.get_logger().info(f"trial ended: {trial.reason}, error {trial.error:.4f}, {trial.frames_tracked} ticks")
+        lat = self.latency.summary()
+        self.trials.append({"reference": ref.name, "success": trial.success, "reason": trial.reason,
+                            "tracking_error": trial.error, "ticks": trial.frames_tracked,
+                            "ignored_states": trial.ignored_states, "latency": lat})
+        self.get_logger().info(f"trial ended: {trial.reason}, error {trial.error:.4f}, {trial.frames_tracked} ticks; "
+                               f"latency {json.dumps(lat)}")
         return result
+
+    @staticmethod
+    def _feedback(trial: Trial) -> TrackReference.Feedback:
+        """Feedback from clipped, validated values: a message field must never be what fails a trial."""
+        T = trial.ref.num_frames
+        frame = int(min(max(int(trial.frame), 0), max(T - 1, 0)))
+        progress = float(np.clip(np.nan_to_num(trial.progress), 0.0, 1.0))
+        err = float(trial.error) if np.isfinite(trial.error) else -1.0
+        return TrackReference.Feedback(progress=progress, frame=frame, tracking_error=err)
+
+    def _fail(self, trial: Trial, where: str, e: BaseException) -> None:
+        """An exception inside the node ends the trial as failed, naming the node and what went wrong."""
+        self.get_logger().error(f"tracker_node error in {where}: {type(e).__name__}: {e}\n{traceback.format_exc()}")
+        try:
+            self._finish(trial, False, f"tracker_node error in {where}: {type(e).__name__}: {e}")
+        except Exception:  # noqa: BLE001 - even the status could not be sent: end the trial regardless
+            trial.success, trial.reason = False, f"tracker_node error in {where}: {type(e).__name__}: {e}"
+            trial.done.set()
 
     def _reset_to(self, ref_msg: RobotReference, frame: int) -> tuple[bool, str]:
         if not self.reset_client.wait_for_service(timeout_sec=10.0):
@@ -208,32 +311,108 @@ class TrackerNode(Node):
 
     # ------------------------------------------------------------------ control
     def on_state(self, msg: RobotState) -> None:
+        entered = time.monotonic()
         with self.lock:
-            self.last_state_wall = time.monotonic()
             trial = self.trial
             if trial is None or trial.done.is_set():
+                self.last_state_wall = entered
+                if self.args.mode == "realtime" and self.args.idle_hold:
+                    try:
+                        self._idle_tick(msg)
+                    except Exception as e:  # noqa: BLE001 - never kill the executor; say what happened
+                        self.get_logger().error(f"idle hold failed: {type(e).__name__}: {e}")
                 return
-            if self.stale_reported:
-                self.get_logger().info("state stream back: tracking resumes")
-                self.stale_reported = False
-            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            if not trial.started:
-                self.controller.start(trial.ref, t, trial.start_frame)
-                trial.started, trial.sim_t0 = True, t
-            trial.sim_t = t
+            try:
+                self._control_tick(msg, trial, entered)
+            except Exception as e:  # noqa: BLE001 - an error in a callback ends the trial, never silently
+                self._fail(trial, "on_state", e)
+
+    def _plausible(self, msg: RobotState, trial: Trial, t: float) -> bool:
+        """Whether a state belongs to this trial. Best-effort delivery can hand us a state published before
+        the trial's reset (its clock from before the reset, which would start the trial at the wrong time
+        and make every later frame index negative) or, rarely, one older than the last one used."""
+        if trial.sim_t is not None and t <= trial.sim_t + 1e-9:
+            return False
+        if not trial.started and trial.reset_wall is not None:
+            since_reset = time.monotonic() - trial.reset_wall
+            # after a reset the bridge's clock starts again at 0: a state whose clock ran further than the
+            # wall time since the reset (plus slack for a lockstep bridge, ~5x real time) predates it
+            if t > 10.0 * since_reset + 1.0:
+                return False
+        return True
+
+    def _control_tick(self, msg: RobotState, trial: Trial, entered: float) -> None:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if not self._plausible(msg, trial, t):
+            trial.ignored_states += 1
+            return
+        self.last_state_wall = entered
+        self.latency.state(entered, t)
+        if self.stale_reported:
+            self.get_logger().info("state stream back: tracking resumes")
+            self.stale_reported = False
+        if not trial.started:
+            self.controller.start(trial.ref, t, trial.start_frame)
+            trial.started, trial.sim_t0 = True, t
+        trial.sim_t = t
+        o = msg.imu_orientation
+        res = self.controller.step(
+            t, np.array([o.w, o.x, o.y, o.z]),
+            np.array([msg.imu_angular_velocity.x, msg.imu_angular_velocity.y, msg.imu_angular_velocity.z]),
+            np.asarray(msg.joint_positions, dtype=np.float64), np.asarray(msg.joint_velocities, dtype=np.float64),
+            robot_status=int(msg.status))
+        trial.frame, trial.progress, trial.error = res.frame, res.progress, res.tracking_error
+        if trial.frames_tracked == self.args.fault_at_tick:
+            # fault injection for the tests: the error a negative frame index once raised in TrackingStatus
+            raise OverflowError("can't convert negative value to unsigned int (injected by --fault-at-tick)")
+        if res.command is not None and not res.done:
+            self._send(res.command, t)
+            self.latency.compute.append(time.monotonic() - entered)
+            trial.frames_tracked += 1
+        self._publish_status(res.mode, trial, res.reason)
+        if res.done:
+            self._finish(trial, res.success, res.reason)
+            if self.args.mode == "realtime" and self.args.idle_hold:
+                self._idle_from = None
+                self._idle_tick(msg)  # this state is answered too: the robot is never left uncommanded
+
+    def _idle_tick(self, msg: RobotState) -> None:
+        """Realtime, between trials: answer every state with a command, so the robot is never left
+        uncommanded (a robot whose controller goes quiet falls; the bridge's stale hold is the last resort).
+
+        After a trial the policy keeps running on the reference's last frame held still (``IDLE_SETTLE_S``
+        of it): a walk ends in motion, and a PD hold of its last pose cannot balance that (measured: the
+        robot fell ~1 s after the end of a walk under PD hold). Then, and before any trial, a PD hold of the
+        last commanded pose with the policy's gains (the robot stands under PD once it is still)."""
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if self.resetting and t < self._idle_last_t - 1e-9:
+            return  # the reset pose: the trial is about to command it
+        self._idle_last_t = t
+        c = self.controller
+        if self._idle_from is None:
+            self._idle_from = (t, c.last_target.copy() if c.last_target is not None else None)
+            if c.policy is not None and getattr(c, "ref", None) is not None and c.last_target is not None:
+                c.start(static_reference(c.ref, self.IDLE_SETTLE_S + 1.0), t)
+                self._settling = True
+            else:
+                self._settling = False
+        t_from, _ = self._idle_from
+        if self._settling and int(msg.status) == 0 and t - t_from < self.IDLE_SETTLE_S:
             o = msg.imu_orientation
-            res = self.controller.step(
-                t, np.array([o.w, o.x, o.y, o.z]),
-                np.array([msg.imu_angular_velocity.x, msg.imu_angular_velocity.y, msg.imu_angular_velocity.z]),
-                np.asarray(msg.joint_positions, dtype=np.float64), np.asarray(msg.joint_velocities, dtype=np.float64),
-                robot_status=int(msg.status))
-            trial.frame, trial.progress, trial.error = res.frame, res.progress, res.tracking_error
-            if res.command is not None and not res.done:
+            res = c.step(t, np.array([o.w, o.x, o.y, o.z]),
+                         np.array([msg.imu_angular_velocity.x, msg.imu_angular_velocity.y, msg.imu_angular_velocity.z]),
+                         np.asarray(msg.joint_positions, dtype=np.float64),
+                         np.asarray(msg.joint_velocities, dtype=np.float64), robot_status=int(msg.status))
+            if res.command is not None:
                 self._send(res.command, t)
-                trial.frames_tracked += 1
-            self._publish_status(res.mode, trial, res.reason)
-            if res.done:
-                self._finish(trial, res.success, res.reason)
+                self.idle_ticks += 1
+                return
+        self._settling = False
+        # never the measured pose: it has sagged under gravity, and holding it sags further (measured: a fall
+        # within 5 s); before any trial the bridge stands in the default pose, so that is the target
+        q = c.last_target if c.last_target is not None else c.table.default_pose
+        self._send(Command(c.table.clamp(q), c.kp.copy(), c.kd.copy()), t)
+        self.idle_ticks += 1
 
     @staticmethod
     def _stamp(t: float | None) -> Time:
@@ -253,8 +432,9 @@ class TrackerNode(Node):
         self.pub_targets.publish(m)
 
     def _publish_status(self, mode: Mode, trial: Trial, message: str) -> None:
-        s = TrackingStatus(mode=int(mode), reference_id=trial.ref.name, frame=int(trial.frame),
-                           progress=float(trial.progress), tracking_error=float(trial.error), message=message)
+        fb = self._feedback(trial)  # the same clipped values as the action feedback
+        s = TrackingStatus(mode=int(mode), reference_id=trial.ref.name, frame=fb.frame, progress=fb.progress,
+                           tracking_error=fb.tracking_error, message=message)
         s.header.stamp = self._stamp(trial.sim_t)
         self.pub_status.publish(s)
 
@@ -263,16 +443,22 @@ class TrackerNode(Node):
             trial = self.trial
             if trial is None or trial.done.is_set() or not trial.started:
                 return
-            silent = time.monotonic() - self.last_state_wall
-            if silent <= self.args.stale_periods * self.args.control_period:
-                return
-            if not self.stale_reported:
-                self.get_logger().warning(f"no robot state for {silent * 1e3:.0f} ms: holding with damping")
-                self.stale_reported = True
-            self._send(self.controller.hold(), trial.sim_t)
-            self._publish_status(Mode.HOLD, trial, f"stale state ({silent * 1e3:.0f} ms)")
-            if silent > self.args.stale_abort_s:
-                self._finish(trial, False, f"stale state for {silent:.1f} s")
+            try:
+                self._watch(trial)
+            except Exception as e:  # noqa: BLE001
+                self._fail(trial, "watchdog", e)
+
+    def _watch(self, trial: Trial) -> None:
+        silent = time.monotonic() - self.last_state_wall
+        if silent <= self.args.stale_periods * self.args.control_period:
+            return
+        if not self.stale_reported:
+            self.get_logger().warning(f"no robot state for {silent * 1e3:.0f} ms: holding with damping")
+            self.stale_reported = True
+        self._send(self.controller.hold(), trial.sim_t)
+        self._publish_status(Mode.HOLD, trial, f"stale state ({silent * 1e3:.0f} ms)")
+        if silent > self.args.stale_abort_s:
+            self._finish(trial, False, f"stale state for {silent:.1f} s")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -280,6 +466,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", type=Path, default=None, help=f"checkpoint (default {DEFAULT_POLICY})")
     ap.add_argument("--controller", choices=("auto", "policy", "pd"), default="auto",
                     help="policy: the checkpoint; pd: PD playback of the reference (baseline); auto: policy if present")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                    help="the bridge's clock mode: sets the QoS of /g1/state and /g1/joint_targets")
+    ap.add_argument("--idle-hold", action=argparse.BooleanOptionalAction, default=True,
+                    help="realtime: between trials, answer every state (after a trial: the policy on its last frame "
+                         "held still for 3 s, then a PD hold of the last target)")
+    ap.add_argument("--stats-out", type=Path, default=None, help="write every trial's outcome and latency (JSON) at exit")
+    ap.add_argument("--fault-at-tick", type=int, default=-1, help=argparse.SUPPRESS)  # tests: raise in a callback
+    ap.add_argument("--rt-priority", type=parse_priority, default=None,
+                    help="realtime: SCHED_FIFO priority of the control threads (default off: measured worse, the "
+                         "executor's threads then fight for the GIL at FIFO priority; 'auto' = 20; "
+                         "falls back to nice -5, then normal priority: styleg1_bringup.realtime)")
+    ap.add_argument("--nice", type=int, default=-5, help="realtime without --rt-priority: nice value of the "
+                    "control threads (negative needs privileges; refused -> normal priority)")
+    ap.add_argument("--cpus", type=int, nargs="*", default=None, help="pin the tracker process to these CPUs")
     ap.add_argument("--control-period", type=float, default=0.02)
     ap.add_argument("--stale-periods", type=int, default=3)
     ap.add_argument("--stale-abort-s", type=float, default=5.0,
@@ -292,8 +492,18 @@ def main(argv: list[str] | None = None) -> int:
     # One intra-op thread: a batch-1 MLP gains nothing from more, and OpenMP workers spin-waiting after each
     # call starve the bridge and the DDS threads on a small machine (seen as 0.1-1.9 s lockstep stalls).
     torch.set_num_threads(1)
+    notes = []
+    if args.mode == "realtime":
+        notes = prepare_process(args.cpus)
+        # the executor threads inherit the main thread's scheduling when they are created after this
+        if args.rt_priority is not None:
+            notes.append(f"control threads: {raise_thread_priority(args.rt_priority)}")
+        else:
+            notes.append(f"control threads: {lower_nice(args.nice)}")
     rclpy.init()
     node = TrackerNode(args)
+    if notes:
+        node.get_logger().info("process placement: " + "; ".join(notes))
     ex = MultiThreadedExecutor(num_threads=3)
     ex.add_node(node)
     stop = threading.Event()
@@ -307,6 +517,10 @@ def main(argv: list[str] | None = None) -> int:
     with node.lock:
         if node.trial is not None:
             node.trial.done.set()
+    if args.stats_out:
+        args.stats_out.parent.mkdir(parents=True, exist_ok=True)
+        args.stats_out.write_text(json.dumps({"mode": args.mode, "trials": node.trials, "idle_ticks": node.idle_ticks},
+                                             indent=2))
     ex.shutdown(timeout_sec=2.0)
     node.destroy_node()
     if rclpy.ok():
