@@ -4,8 +4,12 @@ _styleg1_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export STYLEG1_ROOT="$_styleg1_root"
 export STYLEG1_DATA="${STYLEG1_DATA:-$(cd "$_styleg1_root/.." && pwd)/shared/data}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-# Domain 0..101 are the usable ones; derive one from the PID unless the caller chose.
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 90) + 10 ))}"
+# Domain 0..101 are the usable ones; derive one from the PID unless the caller chose (STYLEG1_DOMAIN_AUTO
+# tells the test suite it may replace a derived one by a domain it has claimed, tests/conftest.py).
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+  export ROS_DOMAIN_ID="$(( ($$ % 90) + 10 ))"
+  export STYLEG1_DOMAIN_AUTO=1
+fi
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export PYTHONUNBUFFERED=1
 # offscreen MuJoCo rendering through Mesa EGL (no GPU, no display); must be set before mujoco is imported

@@ -44,16 +44,56 @@ def job(tmp_path_factory):
         yield j
 
 
+def wait_tracking(job, min_frame: int, timeout: float) -> bool:
+    """Until a /tracker/status in TRACKING mode past ``min_frame`` arrives (after this call)."""
+    from style_msgs.msg import TrackingStatus
+
+    from styleg1_bringup.interfaces import TOPICS
+
+    seen = []
+    sub = job.client.node.create_subscription(
+        TrackingStatus, "/tracker/status",
+        lambda m: seen.append(m) if m.mode == TrackingStatus.MODE_TRACKING and m.frame >= min_frame else None,
+        TOPICS["/tracker/status"].qos())
+    try:
+        end = time.monotonic() + timeout
+        while not seen and time.monotonic() < end:
+            time.sleep(0.005)
+        return bool(seen)
+    finally:
+        job.client.node.destroy_subscription(sub)
+
+
 def others_alive(job, killed: str) -> list[str]:
     return [n for n, p in job.graph.nodes.items() if n != killed and not p.alive]
 
 
-def test_good_trial_succeeds(job):
-    o = job.trial(**GOOD)
+def closed_trial_bag(job, **req):
+    """Run one trial into a bag of its own (the recorder is restarted before and after): independent of what
+    the other tests of the module did to the shared graph."""
+    job.restart("trial_recorder")
+    o = job.trial(**req)
+    time.sleep(0.6)  # one recorder commit period
+    bag = job.bags[-1]
+    job.restart("trial_recorder")
+    return o, bag
+
+
+def test_good_trial_succeeds_and_tracks(job, tmp_path):
+    from styleg1_bringup.analysis import bag_report
+
+    o, bag = closed_trial_bag(job, **GOOD)
     assert o.success, (o.reason, o.stages)
     assert o.reason == "completed"
     assert o.tracked_s == pytest.approx(GOOD["duration_s"], abs=0.1)
-    print(f"\ngood trial: {o.stages} error {o.tracking_error:.4f}, timings {o.timings}")
+    rep = bag_report(bag, tmp_path / "report", video=False)
+    print(f"\ngood trial: {o.stages} error {o.tracking_error:.4f}, path {rep.get('path')}, timings {o.timings}")
+    # tracked, not merely upright: the error of a tracking policy (a robot standing still scores ~0.043 on a
+    # walk) and a pelvis that went the reference's way (the shipped policy covers ~40-50 % of a walk's
+    # displacement, models card; standing or stepping in place gives ~0)
+    assert o.tracking_error < 0.036
+    assert rep["path"]["displacement_ratio"] >= 0.3, rep["path"]
+    assert rep["tracker"]["final_mode"] == "idle", rep["tracker"]
 
 
 KILL_AT = {  # node -> (stage during which it is killed, extra request fields that make the stage long enough)
@@ -78,7 +118,9 @@ def test_killing_a_node_mid_trial_fails_the_trial_and_a_restart_recovers(job, no
         assert time.monotonic() < end, f"the trial never reached the {stage} stage"
         time.sleep(0.005)
     if stage == "track":
-        time.sleep(0.3)  # well inside the 9 s reference (lockstep runs ~5x real time)
+        # well inside the 9 s reference: wait until the tracker reports tracking (frame > 0 of this trial)
+        # rather than a wall-clock delay that assumes a lockstep speed
+        assert wait_tracking(job, min_frame=5, timeout=60), "the tracker never reported tracking"
     job.graph.kill(node)
     th.join(60)
     assert not th.is_alive(), "the trial did not end after the kill"
@@ -212,16 +254,20 @@ def test_fifty_generate_requests_four_at_a_time_are_all_answered_with_flat_memor
 
 
 def test_every_bag_of_the_session_opens(job):
+    """Every bag of the module's graph so far opens (the killed recorder's after repair), and a bag that
+    recorded a trial holds its ticks: one /g1/state per 20 ms of the trial at least."""
     from styleg1_bringup.bag import read_bag
 
-    time.sleep(0.6)  # one recorder commit period
+    o, last = closed_trial_bag(job, **GOOD)  # this test's own trial: at least one bag with a trial in it
+    assert o.success, o.reason
     counts = []
     for bag in job.bags[:-1]:  # the earlier bags' recorders were killed or stopped
         d = read_bag(bag, ["/g1/state", "/tracker/status"])
         counts.append((bag.name, len(d["/g1/state"]), len(d["/tracker/status"])))
-        assert len(d["/g1/state"]) > 100, bag
+        assert len(d["/g1/state"]) >= 1, bag  # a reset announces the state to every (re)started recorder
+        if bag == last:
+            assert len(d["/g1/state"]) >= GOOD["duration_s"] * 50, counts[-1]
     print(f"\nbags (name, /g1/state, /tracker/status messages): {counts}")
-    assert len(job.bags) >= 2
 
 
 def test_a_bag_of_the_session_gives_the_full_report(job, tmp_path):
@@ -229,14 +275,24 @@ def test_a_bag_of_the_session_gives_the_full_report(job, tmp_path):
     executed FSF / A_pos / J_pos, plot."""
     from styleg1_bringup.analysis import bag_report
 
-    rep = bag_report(job.bags[0], tmp_path / "report", video=False)
-    # the first bag's recorder was killed mid-trial, so its last status may be any mode
-    assert rep["tracker"]["status_messages"] > 100
-    assert rep["tracker"]["final_mode"] in ("idle", "tracking", "hold", "stopped")
+    o, bag = closed_trial_bag(job, **GOOD)
+    assert o.success, o.reason
+    rep = bag_report(bag, tmp_path / "report", video=True)
+    # the video is rendered and decodes: ~25 fps over the 3 s trial, no blank frame (the report turns a render
+    # error into "not rendered: ...", which must not happen here)
+    from tests.media import decode_mp4
+
+    assert not str(rep["video"]).startswith("not rendered"), rep["video"]
+    frames = decode_mp4(rep["video"])
+    assert abs(frames.shape[0] - 25 * GOOD["duration_s"]) <= 5, frames.shape
+    assert min(f.std() for f in frames) > 5
+    # a 3 s trial at 50 Hz: one status per control tick, ending IDLE after "completed"
+    assert rep["tracker"]["status_messages"] >= 0.95 * GOOD["duration_s"] * 50
+    assert rep["tracker"]["final_mode"] == "idle", rep["tracker"]
     assert np.isfinite(rep["tracker"]["tracking_error_mean"])
     for k in ("reference_metrics", "executed_metrics"):
         assert rep[k]["a_pos"] > 0 and rep[k]["j_pos"] > 0 and rep[k]["fsf_m_per_frame"] >= 0, rep[k]
     assert rep["executed_metrics"]["fps"] == pytest.approx(50.0, rel=0.01)
     assert (tmp_path / "report" / "trial.png").stat().st_size > 10_000
-    print(f"\nreport of {job.bags[0].name}: tracker {rep['tracker']}, reference {rep['reference_metrics']}, "
+    print(f"\nreport of {bag.name}: tracker {rep['tracker']}, reference {rep['reference_metrics']}, "
           f"executed {rep['executed_metrics']}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import torch
 
 from training.generator import evaluate as GE
@@ -22,10 +23,27 @@ def test_evaluation_tables_are_computed_cached_and_reported(tiny_dir, tmp_path, 
     # accuracy is high, and they carry their own style, not the exemplar's
     assert ref["CRA"] >= 0.5
     assert ref["SRA"] <= 0.2 and ref["SRA_content_style"] >= 0.5
+    # the scores are those of the cached generations: recomputed here from the stored features and joints
+    # with the evaluation network, they agree exactly (a table that reported anything else would fail)
+    from style_gen_node.motion import eval_nets as E
+
+    net, ck = E.load_eval_net("models/eval/motion_eval_net.pt")
+    actions = [GE.Action(**a) for a in json.loads(next((out / "cache").rglob("actions.json")).read_text())]
+    cache_dirs = {p.stem: p.parent for p in (out / "cache").rglob("*.npz")}
     for r in rows + sweep:
-        assert 0.0 <= r["CRA"] <= 1.0 and 0.0 <= r["SRA"] <= 1.0
+        z = np.load(cache_dirs[r["name"]] / f"{r['name']}.npz")
+        feats = [z[f"f{i}"] for i in range(6)]
+        joints = [z[f"j{i}"] for i in range(6)]
+        k = GE.kinematic_scores(joints)
+        for m in ("FSF", "A_pos", "J_pos", "contact_fraction"):
+            assert r[m] == pytest.approx(k[m], rel=1e-9), (r["name"], m)
+        styles, contents = list(ck["styles"]), list(ck["contents"])
+        sc = E.generation_scores(net, feats, [styles.index(a.target_style) for a in actions],
+                                 [styles.index(a.content_style) for a in actions],
+                                 [contents.index(a.content_label) for a in actions])
+        assert (r["SRA"], r["CRA"]) == (sc["SRA"], sc["CRA"]), r["name"]
+        assert round(r["SRA"] * 6, 9) == int(round(r["SRA"] * 6)) and round(r["CRA"] * 6, 9) == int(round(r["CRA"] * 6))
         assert np.isfinite(r["FMD"]) and r["FMD"] > 0
-        assert r["FSF"] >= 0 and r["A_pos"] > 0 and r["J_pos"] > 0
     # lambda = 1 and the variant "full" at its evaluation guidance 1 are the same actions, noise and model
     assert rows[0]["FMD"] == sweep[1]["FMD"] and rows[0]["A_pos"] == sweep[1]["A_pos"]
     md = (out / "report.md").read_text()
@@ -51,7 +69,9 @@ def test_simulated_success_of_a_real_walk(shared_data, tmp_path):
     r = GE.simulate([joints, joints], [a, other], GE.Path("models/tracker/walk_generalist/policy.pt"), 1,
                     tmp_path / "refs", workers=1)
     assert r["sim_motions"] == 1 and r["sim_rollouts"] == 1
-    assert 0.0 <= r["SR"] <= 1.0 and np.isfinite(r["tracking_error"])
+    # one seeded rollout of a held-out real walk by the shipped policy: it completes (the evaluation is
+    # deterministic for a seed), with the error of tracking
+    assert r["SR"] == 1.0 and 0.0 < r["tracking_error"] < 0.04, r
     assert len(list((tmp_path / "refs").glob("*.npz"))) == 1
 
 

@@ -125,10 +125,6 @@ def test_plan_and_step_match_the_plain_forward(fusion):
         tt = torch.full((B,), 501)
         eps_u, eps_c = den.forward_with(x, tt, cond, uncond=True), den.forward_with(x, tt, cond)
         assert not torch.allclose(eps_u, eps_c)
-        assert torch.allclose(den.guided_epsilon(x, tt, cond, 0.0), eps_u, atol=1e-6)
-        assert torch.allclose(den.guided_epsilon(x, tt, cond, 1.0), eps_c, atol=1e-6)
-        g = den.guided_epsilon(x, tt, cond, 2.5)
-        assert torch.allclose(g, eps_u + 2.5 * (eps_c - eps_u), atol=1e-5)
         # drop_style replaces the embedding by zeros before the projection
         drop = torch.tensor([True, False])
         mixed = den.forward_with(x, tt, cond, drop_style=drop)
@@ -156,6 +152,21 @@ def test_sampler_cfg_paths_and_determinism():
             eps = den.forward_with(x, torch.tensor([t]), cond, uncond=True)
             x = ddim_step(x, eps, float(sched.alphas_cumprod[t]), sched.prev_alpha_bar(t, 10))
     assert torch.allclose(z0, x, atol=1e-5)
+    # lambda = 2.5 (the MCM-LDM-style evaluation scale): the production sampler equals an explicit step-by-step
+    # computation with two plain forward passes per step and eps_u + 2.5 (eps_c - eps_u), written out here
+    z25 = ddim_sample(den, cond, sched, 10, 2.5, noise=noise)
+    x = noise.clone()
+    with torch.no_grad():
+        for t in sched.ddim_timesteps(10).tolist():
+            tt = torch.tensor([t])
+            e_u = den.forward_with(x, tt, cond, uncond=True)
+            e_c = den.forward_with(x, tt, cond)
+            eps = e_u + 2.5 * (e_c - e_u)
+            ab_t, ab_prev = float(sched.alphas_cumprod[t]), sched.prev_alpha_bar(t, 10)
+            x0 = (x - (1.0 - ab_t) ** 0.5 * eps) / ab_t ** 0.5
+            x = ab_prev ** 0.5 * x0 + (1.0 - ab_prev) ** 0.5 * eps
+    assert torch.allclose(z25, x, atol=1e-4), (z25 - x).abs().max()
+    assert not torch.allclose(z25, z1, atol=1e-3)  # and 2.5 is not 1 (a clamped guidance would be caught)
     assert torch.equal(ddim_sample(den, cond, sched, 10, 0.7, seed=3), ddim_sample(den, cond, sched, 10, 0.7, seed=3))
     assert not torch.equal(ddim_sample(den, cond, sched, 10, 0.7, seed=3), ddim_sample(den, cond, sched, 10, 0.7, seed=4))
 
@@ -188,3 +199,25 @@ def test_schedule_and_ddim_50_of_1000():
     t = torch.tensor([10, 900])
     xt = s.q_sample(x0.float(), t, eps0.float())
     assert torch.allclose(s.predict_x0(xt, t, eps0.float()), x0.float(), atol=1e-3)
+
+
+def test_style_matters_exactly_when_guided():
+    """lambda = 0 is the style-free sampler: two exemplars give the same motion; lambda > 0 they differ."""
+    _, _, den = tiny_models(0)
+    den.eval()
+    _randomise_zero_layers(den)
+    sched = NoiseSchedule()
+    S, dz = den.cfg.latent_tokens, den.cfg.latent_dim
+    content, traj = torch.randn(1, S, dz), torch.randn(1, 30, 3)
+    style_a, style_b = torch.randn(1, 16), torch.randn(1, 16)
+    cond_a = den.encode_conditions(content, traj, None, style_a)
+    cond_b = den.encode_conditions(content, traj, None, style_b)
+    noise = torch.randn(1, S, dz)
+    for batched in (False, True):
+        za = ddim_sample(den, cond_a, sched, 10, 0.0, noise=noise, batched_cfg=batched)
+        zb = ddim_sample(den, cond_b, sched, 10, 0.0, noise=noise, batched_cfg=batched)
+        assert torch.allclose(za, zb, atol=1e-6), "the unconditional branch must not see the style"
+    for g in (0.5, 1.0, 2.5):
+        za = ddim_sample(den, cond_a, sched, 10, g, noise=noise)
+        zb = ddim_sample(den, cond_b, sched, 10, g, noise=noise)
+        assert (za - zb).abs().max() > 1e-3, f"lambda {g}: the style changed nothing"

@@ -35,8 +35,14 @@ def test_gif_side_by_side(two_clips, tmp_path):
 @pytest.mark.skipif(shutil.which("ffmpeg") is None and os.environ.get("CI", "").lower() != "true",
                     reason="no ffmpeg binary (make setup installs it; under CI its absence fails)")
 def test_mp4(two_clips, tmp_path):
+    from tests.media import decode_mp4
+
     out = R.render_animation(load_bvh_smpl22(two_clips[0]), tmp_path / "a.mp4", max_frames=4)
     assert out.stat().st_size > 500
+    frames = decode_mp4(out)  # decoded, not just a file of some size
+    assert frames.shape[0] == 4, frames.shape
+    assert all(f.std() > 1.0 for f in frames)  # none blank
+    assert np.abs(frames[-1].astype(float) - frames[0].astype(float)).mean() > 0.1  # the figure moves
 
 
 def test_features_npy_and_plot_via_cli(two_clips, tmp_path):

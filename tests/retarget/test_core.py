@@ -206,3 +206,17 @@ def test_render_draws_the_robot_beside_the_skeleton(retargeted):
         pytest.skip(f"no offscreen GL here: {e}")
     assert len(frames) == len(range(0, ref.num_frames, 30))
     assert frames[0].shape == (120, 160, 3) and frames[0].std() > 5
+    # what is drawn: the same frames with the robot 20 m under the floor (same camera, which follows the
+    # root's x/y) must differ where the robot stands, the middle of the image, and hardly elsewhere
+    import copy
+
+    sunk = copy.deepcopy(ref)
+    sunk.root_position = ref.root_position.copy()
+    sunk.root_position[:, 2] -= 20.0
+    without = render.render_frames(sunk, None, 160, 120, every=30)
+    with_robot = render.render_frames(ref, None, 160, 120, every=30)
+    for a, b in zip(with_robot, without):
+        diff = np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=-1)
+        middle = diff[15:110, 55:105]
+        assert (middle > 30).mean() > 0.05, f"the robot covers {(middle > 30).mean():.1%} of its image region"
+        assert (diff[:, :20] > 30).mean() < 0.02  # the image's edge is floor / sky either way

@@ -22,7 +22,12 @@ def test_tracker_table_rows_for_every_variant(tmp_path):
     for name in trained:
         for part in ("real", "stylized"):
             r = by[name][part]
-            assert r["rollouts"] == 1 and 0.0 <= r["sim_success_rate"] <= 1.0 and np.isfinite(r["tracking_error"])
+            # a 2 s synthetic squat-and-swing that PD playback reproduces (training/tracker/synthetic.py): one
+            # seeded rollout, which every shipped variant completes (measured: errors 0.006 PD, 0.017-0.036)
+            assert r["rollouts"] == 1 and r["sim_success_rate"] == 1.0, (name, part, r)
+            assert 0.0 < r["tracking_error"] < 0.05, (name, part, r)
+    # the same reference and seed in both parts: the same result
+    assert by["SP-original"]["real"]["tracking_error"] == by["SP-original"]["stylized"]["tracking_error"]
     missing = [n for n, p in EA.TRACKER_VARIANTS.items() if not EA.is_trained(p)]
     assert all("not trained" in by[n]["note"] for n in missing)
     # cached: a second call reads the stored results
@@ -43,6 +48,7 @@ def test_a_cached_score_of_another_policy_is_computed_again(tmp_path, capsys):
     EA.tracker_table(tmp_path / "out", [f], [], rollouts=1, workers=1)
     cache = tmp_path / "out" / "cache" / "tracker_r1" / "SP-original_real.json"
     r = json.loads(cache.read_text())
+    first = dict(r)
     assert r["policy_sha"] == policy_fingerprint(EA.TRACKER_VARIANTS["SP-original"])
     assert policy_fingerprint(None) == "pd-playback" != r["policy_sha"]
     r["policy_sha"], r["sim_success_rate"] = "another-policy", -1.0
@@ -51,5 +57,6 @@ def test_a_cached_score_of_another_policy_is_computed_again(tmp_path, capsys):
     rows = EA.tracker_table(tmp_path / "out", [f], [], rollouts=1, workers=1)
     assert "SP-original_real.json: computed with another policy" in capsys.readouterr().out
     by = {row["variant"]: row for row in rows}
-    assert 0.0 <= by["SP-original"]["real"]["sim_success_rate"] <= 1.0
+    # recomputed, not the planted -1: the value the first call computed (deterministic for the seed)
+    assert by["SP-original"]["real"]["sim_success_rate"] == first["sim_success_rate"] == 1.0
     assert json.loads(cache.read_text())["policy_sha"] == policy_fingerprint(EA.TRACKER_VARIANTS["SP-original"])

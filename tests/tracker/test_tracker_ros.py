@@ -33,6 +33,13 @@ class ActionClient:
         self.status: list[tuple[float, object]] = []
         self.node.create_subscription(TrackingStatus, "/tracker/status",
                                       lambda m: self.status.append((time.monotonic(), m)), TOPICS["/tracker/status"].qos())
+        from nav_msgs.msg import Odometry
+
+        self.pelvis: list[tuple[float, float, float]] = []  # (receive time, x, y) of the simulator's ground truth
+        self.node.create_subscription(
+            Odometry, "/g1/ground_truth",
+            lambda m: self.pelvis.append((time.monotonic(), m.pose.pose.position.x, m.pose.pose.position.y)),
+            TOPICS["/g1/ground_truth"].qos())
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self._stop = threading.Event()
@@ -128,9 +135,14 @@ def test_stale_state_triggers_a_damped_hold_within_three_periods(graph):
     assert holds, "no hold reported within 2 s of the state stopping"
     # the node reports how long the state had been silent when it sent the hold
     silent_ms = float(holds[0][1].message.split("(")[1].split(" ms")[0])
+    t_last = max(t for t, m in c.status if t < t_stop and m.mode == TrackingStatus.MODE_TRACKING)
     print(f"\nstale state -> hold after {silent_ms:.0f} ms of silence (3 periods = 60 ms, watchdog every 20 ms); "
           f"seen by the client {1e3 * (holds[0][0] - t_stop):.0f} ms after SIGSTOP")
-    assert 60 < silent_ms < 150
+    # invariants, not wall-clock windows: the hold comes only once the state has been silent for more than
+    # --stale-periods x --control-period (3 x 20 ms), and the silence it reports cannot exceed the time from
+    # the last state the client saw answered to the moment the client saw the hold (+ 5 ms for DDS ordering)
+    assert silent_ms > 3 * 20.0
+    assert silent_ms <= 1e3 * (holds[0][0] - t_last) + 5.0, (silent_ms, 1e3 * (holds[0][0] - t_last))
     log = graph.nodes["tracker_node"]
     assert any("holding with damping" in line for line in log.lines)
     # the state came back within the abort window, so the trial went on to the end
@@ -187,4 +199,57 @@ def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_
     assert res.success, res.reason
     assert res.reason == "completed"
     assert res.duration_s == pytest.approx(ref.duration, abs=0.05)
-    print(f"\nshipped policy on held-out {key} ({ref.duration:.1f} s): completed, tracking error {res.tracking_error:.4f}")
+    # "did not fall" is not enough: a policy that stands still completes too (its mean normalised joint error
+    # on a walk is ~0.043; the shipped policy's on held-out walks 0.031), and so does one that steps in place.
+    # The error must be that of tracking, and the pelvis must have gone the reference's way. Measured for the
+    # shipped policy (lockstep, this reference): ~52 % of the reference's displacement, veering ~60 degrees
+    # (the policy observes velocities and yaw rate, no position or heading error, so both drift; models card).
+    # The bounds catch a robot that stands or steps in place; they are not yet the paper's tracking.
+    from styleg1_bringup.analysis import path_following
+
+    tracking = [t for t, m in c.status if m.mode == 1]
+    path = np.array([(x, y, 0.0) for t, x, y in c.pelvis if tracking[0] <= t <= tracking[-1]])
+    p = path_following(ref.root_position, path)
+    print(f"\nshipped policy on held-out {key} ({ref.duration:.1f} s): completed, tracking error {res.tracking_error:.4f}, "
+          f"path {p}")
+    assert res.tracking_error < 0.036, res.tracking_error
+    assert p["displacement_ratio"] >= 0.3, p
+    assert p["executed_displacement_m"] >= 2.0, p
+
+
+def test_offline_evaluation_runs_the_trial_as_the_deployed_path_does(tmp_path, shared_data):
+    """Every published success rate comes from training.tracker.evaluate (controller and simulator in one
+    process). The same reference and policy through the deployed path (tracker_node and a lockstep bridge
+    over DDS, no randomisation, no pushes) must give the same trial: same number of control ticks, same
+    outcome, same tracking error to a tight tolerance."""
+    import json
+
+    from retarget_node.core import load_bvh_rep103, retarget
+    from tracker_node.node import reference_to_msg
+    from tracker_node.reference import ReferenceArrays
+    from training.tracker import evaluate as TE
+
+    key = "dataset-2_walk_exhausted_001"
+    assert json.loads(open("models/eval/split.json").read())["splits"]["test"].count(key) == 1
+    bvh = next((shared_data / "bandai_namco_motion" / "dataset").rglob(f"{key}.bvh"))
+    joints, fps = load_bvh_rep103(bvh)
+    g1 = retarget(joints[:120], fps, reference_id=f"ref-{key}")  # the first 4 s
+    ref = ReferenceArrays.from_object(g1, name=g1.reference_id)
+    f = tmp_path / "ref.npz"
+    g1.save(f)
+    policy = "models/tracker/walk_generalist/policy.pt"
+    TE._init_worker(policy)
+    off = TE.rollout(str(f), 0, TE.EvalConfig(push_velocity=0.0, randomize=False))
+    with Graph(tmp_path / "logs") as g:
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
+        g.start(python_module("tracker_node", "tracker_node.node", "--controller", "policy", "--policy", policy))
+        c = ActionClient()
+        try:
+            dds = c.track(reference_to_msg(ref, list(g1.end_effector_names)), timeout=300)
+        finally:
+            c.close()
+    print(f"\noffline: {off}\nDDS lockstep: success {dds.success} ({dds.reason}), ticks {dds.frames_tracked}, "
+          f"error {dds.tracking_error:.6f}")
+    assert off["success"] == dds.success and off["reason"] == dds.reason
+    assert off["ticks"] == dds.frames_tracked
+    assert dds.tracking_error == pytest.approx(off["tracking_error"], rel=1e-3, abs=1e-5)

@@ -104,6 +104,26 @@ def controller_for(ref):
     return next(iter(ex.values()))
 
 
+def reset_like_the_bridge(sim, ref, frame: int) -> None:
+    """The reset the deployed path does (tracker_node asks /g1/reset for MODE_REFERENCE_FRAME, placed on the
+    ground): the bridge's own conversion of the reference frame, root velocities included, so offline and
+    deployed trials start from the same state (tests/tracker/test_tracker_ros.py checks they run alike)."""
+    from types import SimpleNamespace
+
+    from g1_robot import JOINT_NAMES
+    from g1_sim_bridge.ros_convert import reference_frame_pose
+
+    msg = SimpleNamespace(num_frames=ref.num_frames, joint_names=list(JOINT_NAMES),
+                          root_position=ref.root_position.ravel(), root_orientation=ref.root_orientation.ravel(),
+                          joint_positions=ref.joint_positions.ravel(), joint_velocities=ref.joint_velocities.ravel(),
+                          root_linear_velocity_b=ref.root_linear_velocity_b.ravel(),
+                          root_angular_velocity_b=ref.root_angular_velocity_b.ravel())
+    pose = reference_frame_pose(msg, frame)
+    sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
+              root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, joint_names=pose.joint_names,
+              place_on_ground=True)
+
+
 def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
     from tracker_node.reference import ReferenceArrays
 
@@ -115,13 +135,12 @@ def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
         sim.randomize(seed)
     else:
         sim.clear_randomization()
-    q0 = ref.root_orientation[0]
-    sim.reset(ref.root_position[0], [q0[3], q0[0], q0[1], q0[2]], ref.joint_positions[0],
-              joint_vel=ref.joint_velocities[0], place_on_ground=True)
+    reset_like_the_bridge(sim, ref, 0)
     ctl.start(ref, sim.sim_time)
     next_push = rng.uniform(*cfg.push_interval_s)
     steps = int(np.ceil(ref.duration / 0.02)) + 2
     res = None
+    ticks = 0
     for _ in range(steps):
         st = sim.state()
         res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status))
@@ -129,6 +148,7 @@ def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
             break
         if res.command is not None:
             sim.set_targets(res.command.positions, kp=res.command.kp, kd=res.command.kd)
+            ticks += 1
         if sim.sim_time >= next_push and cfg.push_velocity > 0:
             a = rng.uniform(0, 2 * np.pi)
             sim.push_velocity([cfg.push_velocity * rng.uniform(0.5, 1.0) * np.cos(a),
@@ -138,7 +158,7 @@ def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
     assert res is not None
     return {"reference": ref.name, "seed": seed, "success": bool(res.done and res.success),
             "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
-            "progress": res.progress}
+            "progress": res.progress, "ticks": ticks}
 
 
 def _run(args) -> dict:

@@ -64,6 +64,11 @@ def ddim_step(x: torch.Tensor, eps: torch.Tensor, ab_t: float, ab_prev: float) -
     return ab_prev ** 0.5 * x0 + (1.0 - ab_prev) ** 0.5 * eps
 
 
+def guide(eps_uncond: torch.Tensor, eps_cond: torch.Tensor, guidance: float) -> torch.Tensor:
+    """Classifier-free guidance, the one formula the sampler uses: eps_u + lambda (eps_c - eps_u)."""
+    return eps_uncond + guidance * (eps_cond - eps_uncond)
+
+
 def branches_for(guidance: float) -> str:
     return "uncond" if guidance == 0.0 else "cond" if guidance == 1.0 else "both"
 
@@ -88,8 +93,7 @@ def ddim_sample(model: Denoiser, cond: Conditions, schedule: NoiseSchedule, step
     for n, t in enumerate(ts.tolist()):
         if br == "both":
             eps = model.step(plan, n, torch.cat([x, x]))
-            eps_u, eps_c = eps[:B], eps[B:]
-            eps = eps_u + guidance * (eps_c - eps_u)
+            eps = guide(eps[:B], eps[B:], guidance)
         else:
             eps = model.step(plan, n, x)
         x = ddim_step(x, eps, float(schedule.alphas_cumprod[t]), schedule.prev_alpha_bar(t, steps))

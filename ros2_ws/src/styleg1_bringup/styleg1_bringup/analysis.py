@@ -153,9 +153,12 @@ def bag_report(bag_dir: Path, out_dir: Path, video: bool = True) -> dict:
         if all(b in ee for b in FOOT_BODIES):
             feet = ref.end_effector_positions[:, [ee.index(b) for b in FOOT_BODIES]]
             rep["reference_metrics"] = motion_metrics(ref.joint_positions, feet, ref.fps)
-    m = executed_motion(bag_dir)
+    window = trial_window(bag_dir)
+    m = executed_motion(bag_dir, window_ns=window)
     if m.num_frames > 3:
         rep["executed_metrics"] = motion_metrics(m.joint_positions, foot_positions(m), m.fps)
+        if got is not None:
+            rep["path"] = path_following(ref.root_position, m.root_position)
         rep["plot"] = str(plot_trial(bag_dir, out_dir / "trial.png"))
         if video:
             try:
@@ -211,11 +214,55 @@ class ExecutedMotion:
         return float(1.0 / np.median(np.diff(self.t))) if self.t.size > 1 else 50.0
 
 
-def executed_motion(bag_dir: Path, t_from: float | None = None) -> ExecutedMotion:
+def path_following(ref_root: np.ndarray, exec_root: np.ndarray) -> dict:
+    """How far the pelvis went the reference's way (horizontal): joint tracking error alone does not show
+    a robot that steps in place or veers off (measured: the shipped walk policy covers ~40-50 % of a
+    generated or held-out walk's displacement, with tracking errors of 0.025)."""
+    want = np.asarray(ref_root)[-1, :2] - np.asarray(ref_root)[0, :2]
+    done = np.asarray(exec_root)[-1, :2] - np.asarray(exec_root)[0, :2]
+    nw = float(np.linalg.norm(want))
+    return {"reference_displacement_m": nw, "executed_displacement_m": float(np.linalg.norm(done)),
+            "displacement_ratio": float(np.linalg.norm(done) / nw) if nw > 1e-6 else float("nan"),
+            "end_point_error_m": float(np.linalg.norm(done - want)),
+            "heading_error_deg": float(np.degrees(np.arctan2(want[0] * done[1] - want[1] * done[0],
+                                                              want @ done))) if nw > 1e-6 else float("nan")}
+
+
+def trial_window(bag_dir: Path) -> tuple[int, int] | None:
+    """Receive times (ns) of the last trial in a bag: from its first to its last TRACKING status.
+
+    The bridge's clock restarts at every reset (and a realtime bridge runs before the trial), so the stamps
+    of a bag repeat: states must be taken by receive time, within one trial, not by stamp."""
+    bag = read_bag(bag_dir, ["/tracker/status"])
+    st = bag.get("/tracker/status")
+    if st is None or not len(st):
+        return None
+    tracking = np.flatnonzero(st["mode"] == 1)
+    if not tracking.size:
+        return None
+    t_ns = st.t_ns
+    last = tracking[-1]
+    # walk back from the last TRACKING status to the start of its run (a status of another mode between
+    # two trials, or the clock going back at a reset, ends it)
+    first = last
+    stamp = st.stamp
+    while first > 0 and st["mode"][first - 1] in (1, 2) and stamp[first - 1] <= stamp[first] + 1e-9:
+        first -= 1
+    # the statuses after it until the trial ended (IDLE after completion, STOPPED after a fall)
+    end = last + 1 if last + 1 < len(t_ns) else last
+    return int(t_ns[first]), int(t_ns[end])
+
+
+def executed_motion(bag_dir: Path, t_from: float | None = None,
+                    window_ns: tuple[int, int] | None = None) -> ExecutedMotion:
+    """The executed motion (unique simulation stamps), within ``window_ns`` receive times if given."""
     from g1_robot import JOINT_NAMES
 
     bag = read_bag(bag_dir, ["/g1/ground_truth", "/g1/state"])
     gt, st = bag["/g1/ground_truth"], bag["/g1/state"]
+    if window_ns is not None:
+        gt = gt.where((gt.t_ns >= window_ns[0]) & (gt.t_ns <= window_ns[1]))
+        st = st.where((st.t_ns >= window_ns[0]) & (st.t_ns <= window_ns[1]))
     ts_gt, i_gt = np.unique(np.round(gt.stamp, 6), return_index=True)
     ts_st, i_st = np.unique(np.round(st.stamp, 6), return_index=True)
     common, a, b = np.intersect1d(ts_gt, ts_st, return_indices=True)

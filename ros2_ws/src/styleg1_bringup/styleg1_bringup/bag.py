@@ -131,6 +131,14 @@ class TopicData:
     def __getitem__(self, key: str):
         return self.fields[key]
 
+    def where(self, keep: np.ndarray) -> "TopicData":
+        """The messages where ``keep`` (bool, one per message) is true."""
+        keep = np.asarray(keep, dtype=bool)
+        idx = np.flatnonzero(keep)
+        sub = {k: (v[keep] if isinstance(v, np.ndarray) and v.shape[:1] == keep.shape else [v[i] for i in idx])
+               for k, v in self.fields.items()}
+        return TopicData(self.topic, self.msgtype, self.t_ns[keep], self.stamp[keep], sub)
+
 
 def _flatten(msg: Any, prefix: str, out: dict[str, Any]) -> None:
     slots = getattr(msg, "__dataclass_fields__", None)

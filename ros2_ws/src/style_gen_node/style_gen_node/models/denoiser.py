@@ -266,15 +266,6 @@ class Denoiser(nn.Module):
         return self.forward_with(x_t, t, self.encode_conditions(content_latent, traj, traj_mask, style),
                                  drop_style, uncond)
 
-    def guided_epsilon(self, x_t: torch.Tensor, t: torch.Tensor, cond: Conditions, guidance: float) -> torch.Tensor:
-        """eps_u + lambda (eps_c - eps_u), both passes as one batch of 2B."""
-        B = x_t.shape[0]
-        e_t = self.t_embed(t).repeat(2, 1)
-        sty = torch.cat([cond.style_uncond, cond.style])
-        eps = self._run(x_t.repeat(2, 1, 1), *self._mods(e_t, cond.content.repeat(2, 1, 1), cond.traj.repeat(2, 1), sty))
-        eps_u, eps_c = eps[:B], eps[B:]
-        return eps_u + guidance * (eps_c - eps_u)
-
     # ------------------------------------------------------------------ fast sampling
     @torch.no_grad()
     def plan(self, cond: Conditions, timesteps: torch.Tensor, branches: str = "both") -> SamplingPlan:
