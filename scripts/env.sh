@@ -6,9 +6,24 @@ export STYLEG1_DATA="${STYLEG1_DATA:-$(cd "$_styleg1_root/.." && pwd)/shared/dat
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 # Domain 0..101 are the usable ones; derive one from the PID unless the caller chose (STYLEG1_DOMAIN_AUTO
 # tells the test suite it may replace a derived one by a domain it has claimed, tests/conftest.py).
+# A derived domain is claimed with a lock held for the life of this shell, so two shells (or a shell and a
+# test run, which claims its own the same way) never share one: a node left over in a shared domain answers
+# the other graph's requests.
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then
-  export ROS_DOMAIN_ID="$(( ($$ % 90) + 10 ))"
+  _d0=$(( $$ % 90 ))
+  for _k in $(seq 0 89); do
+    _d=$(( (_d0 + _k) % 90 + 10 ))
+    if command -v flock >/dev/null 2>&1; then
+      exec {_styleg1_domain_fd}>"${TMPDIR:-/tmp}/styleg1-ros-domain-$_d.lock" || continue
+      if flock -n "$_styleg1_domain_fd"; then break; fi
+      exec {_styleg1_domain_fd}>&-
+    else
+      break
+    fi
+  done
+  export ROS_DOMAIN_ID="$_d"
   export STYLEG1_DOMAIN_AUTO=1
+  unset _d0 _k _d
 fi
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export PYTHONUNBUFFERED=1

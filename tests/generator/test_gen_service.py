@@ -41,6 +41,20 @@ def test_good_requests(svc, shared_bvh):
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
 
+def test_the_data_sets_own_style_names_resolve_to_the_library_ids(svc):
+    from style_gen_node.service import canonical_style
+
+    assert [canonical_style(n) for n in ("tired", "old", "childish", "masculinity", "Proud", "shy")] == \
+        ["exhausted", "elderly", "youthful", "masculine", "proud", "shy"]
+    lib = svc.bundle.library["styles"]
+    for raw, unified in (("tired", "exhausted"), ("old", "elderly"), ("childish", "youthful")):
+        if unified not in lib:
+            continue
+        r = svc.handle(Request("walk", raw, 1.0, 0, 5, 2.0))
+        assert r.success, r.message
+        assert np.array_equal(r.positions, svc.handle(Request("walk", unified, 1.0, 0, 5, 2.0)).positions)
+
+
 @pytest.mark.parametrize("req, text", [
     (Request("jog", "proud"), "unknown content id 'jog'"),
     (Request("walk", "shy"), "unknown style id 'shy'"),

@@ -37,7 +37,7 @@ from style_msgs.srv import Perturb, ResetSim
 
 from g1_robot import JOINT_NAMES
 from styleg1_bringup.interfaces import READY_LINE, TOPICS
-from styleg1_bringup.realtime import parse_priority, prepare_process, raise_thread_priority
+from styleg1_bringup.realtime import exit_if_shutdown_hangs, freeze_heap, parse_priority, prepare_process, raise_thread_priority
 from g1_sim_bridge.model import ModelConfig
 from g1_sim_bridge.ros_convert import reference_frame_pose, wxyz_to_xyzw, xyzw_to_wxyz
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig, SimStatus
@@ -402,6 +402,8 @@ def main(argv: list[str] | None = None) -> int:
     placement = prepare_process(args.cpus) if args.mode == "realtime" else []
     rclpy.init()
     node = G1BridgeNode(args)
+    if args.mode == "realtime":
+        placement.append(freeze_heap())
     if placement:
         node.get_logger().info("process placement: " + "; ".join(placement))
     executor = SingleThreadedExecutor()
@@ -420,6 +422,7 @@ def main(argv: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
     stats = node.stop()
     node.get_logger().info(f"bridge stopping: {json.dumps(stats)}")
     if args.stats_out:

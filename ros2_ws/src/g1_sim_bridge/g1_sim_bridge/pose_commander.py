@@ -18,6 +18,7 @@ from rclpy.node import Node
 from style_msgs.msg import JointTargets, RobotState
 
 from g1_robot import JOINT_NAMES, robot_table
+from styleg1_bringup.realtime import exit_if_shutdown_hangs
 from styleg1_bringup.interfaces import READY_LINE, TOPICS
 
 
@@ -78,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{READY_LINE} pose_commander pid={os.getpid()}", flush=True)
     while not stop.is_set() and rclpy.ok():
         ex.spin_once(timeout_sec=0.05)
+    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
     node.destroy_node()
     if rclpy.ok():
         rclpy.shutdown()

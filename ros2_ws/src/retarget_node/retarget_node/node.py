@@ -22,6 +22,7 @@ from rclpy.node import Node
 from style_msgs.msg import HumanMotion, RobotReference
 from style_msgs.srv import RetargetMotion
 
+from styleg1_bringup.realtime import exit_if_shutdown_hangs
 from styleg1_bringup.interfaces import READY_LINE, SERVICES, TOPICS
 
 from .convert import human_motion_to_joints, reference_to_msg
@@ -127,6 +128,7 @@ def main(argv=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
         node.get_logger().info(f"retarget node stopping: served {node.served}, failed {node.failed}, "
                                f"published {node.published}")
         ex.remove_node(node)

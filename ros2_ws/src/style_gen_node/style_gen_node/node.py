@@ -29,6 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from style_msgs.msg import HumanMotion
 from style_msgs.srv import GenerateMotion
 
+from styleg1_bringup.realtime import exit_if_shutdown_hangs
 from styleg1_bringup.interfaces import READY_LINE, TOPICS
 
 from .motion.dataset import data_root, repo_root
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
     executor.remove_node(node)
     node.destroy_node()
     if rclpy.ok():

@@ -70,6 +70,18 @@ class Result:
         return 0 if self.positions is None else int(self.positions.shape[0])
 
 
+def canonical_style(name: str) -> str:
+    """A style name of either data set's own vocabulary -> the unified library id (``tired`` -> ``exhausted``,
+    ``old`` -> ``elderly``, ``childish`` -> ``youthful``, ``masculinity`` -> ``masculine``); case-insensitive.
+    Unknown names are returned as given, so the caller's error lists the ids."""
+    from .motion.dataset import DATASETS, STYLE_SYNONYMS
+
+    n = name.strip().lower()
+    for d in DATASETS:
+        n = STYLE_SYNONYMS[d].get(n, n)
+    return n
+
+
 @dataclass
 class _Motion:
     features: torch.Tensor  # (T, 263) normalised
@@ -160,6 +172,7 @@ class GeneratorService:
         return feats
 
     def resolve(self, spec: str, role: str) -> _Motion:
+        """A library id or a BVH path -> the motion, or RequestError naming what is wrong."""
         b = self.bundle
         spec = spec.strip()
         if looks_like_path(spec):
@@ -168,6 +181,8 @@ class GeneratorService:
             label = spec
         else:
             lib = (b.library or {}).get("contents" if role == "content" else "styles", {})
+            if role == "style" and spec not in lib:
+                spec = canonical_style(spec)  # the data's own names ("tired", "old", "childish") too
             if spec not in lib:
                 known = ", ".join(sorted(lib)) or "none (no library built; give a BVH path)"
                 raise RequestError(f"unknown {role} id {spec!r}; library {role} ids: {known}")

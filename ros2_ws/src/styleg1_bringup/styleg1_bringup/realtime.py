@@ -10,6 +10,10 @@ budget, macOS) each call logs what it could not do and the node runs as before. 
   process, e.g. a training job on the same core.
 * ``nice``: the fallback when FIFO is refused (a negative nice needs privileges too).
 * CPU affinity: optional pinning of the whole process to given cores.
+* ``gc.freeze()`` once the node is built: a full garbage collection walks every tracked object, and a node
+  that imported torch, MuJoCo and rclpy holds ~170 000 of them (measured: 40 ms per full collection on an
+  idle core, more when preempted); frozen, the start-up heap is never walked again and the collections of
+  the control loop's short-lived messages stay sub-millisecond.
 """
 from __future__ import annotations
 
@@ -75,3 +79,56 @@ def lower_nice(value: int = -5) -> str:
         return f"nice {value}"
     except (AttributeError, OSError, PermissionError) as e:
         return f"nice {value} refused ({e})"
+
+
+def freeze_heap() -> str:
+    """Move everything allocated so far out of the collector's reach (call once the node is built)."""
+    import gc
+
+    gc.collect()
+    n = len(gc.get_objects())
+    gc.freeze()
+    return f"gc.freeze() of {n} start-up objects"
+
+
+class GcPauses:
+    """Durations of the garbage collector's runs in this process (``gc.callbacks``), for the latency report."""
+
+    def __init__(self) -> None:
+        import gc
+        import time
+
+        self._clock = time.perf_counter
+        self._t0: float | None = None
+        self.pauses: list[tuple[int, float]] = []  # (generation, seconds)
+        gc.callbacks.append(self._cb)
+
+    def _cb(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t0 = self._clock()
+        elif self._t0 is not None:
+            self.pauses.append((int(info.get("generation", -1)), self._clock() - self._t0))
+            self._t0 = None
+
+    def summary(self) -> dict:
+        if not self.pauses:
+            return {"collections": 0}
+        d = [p for _, p in self.pauses]
+        return {"collections": len(d), "max_ms": 1e3 * max(d), "total_ms": 1e3 * sum(d),
+                "full_collections": sum(1 for g, _ in self.pauses if g == 2)}
+
+
+def exit_if_shutdown_hangs(seconds: float = 5.0, code: int = 3) -> None:
+    """Once a node has been asked to stop: end the process after ``seconds`` even if its shutdown hangs
+    (an executor waiting on a callback blocked in a service call). The graph escalates SIGINT -> SIGTERM
+    -> SIGKILL, but a node whose parent died (PR_SET_PDEATHSIG sent SIGTERM) has nobody to escalate:
+    measured, a tracker_node stopped mid-reset stayed up minutes later and answered the next graph's goals."""
+    import threading
+
+    def _bail() -> None:
+        print(f"shutdown did not finish within {seconds:.0f} s: exiting", file=sys.stderr, flush=True)
+        os._exit(code)
+
+    t = threading.Timer(seconds, _bail)
+    t.daemon = True
+    t.start()

@@ -19,6 +19,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from styleg1_bringup.bag import BagWriter
+from styleg1_bringup.realtime import exit_if_shutdown_hangs
 from styleg1_bringup.interfaces import CLOCK_MODES, READY_LINE, STREAM_DEPTH, TOPICS
 
 MATCHED_LINE = "STYLEG1_MATCHED"
@@ -83,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
             waiting = node.waiting_for(waiting)
             if not waiting:
                 print(MATCHED_LINE, flush=True)
+    exit_if_shutdown_hangs(20.0)  # closing a long bag takes a moment; a killed recorder's bag is repairable
     node.close()
     node.get_logger().info(f"bag closed: {node.bag.count} messages in {args.out}")
     node.destroy_node()

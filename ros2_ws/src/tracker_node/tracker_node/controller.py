@@ -74,6 +74,31 @@ class TrackingController:
         policy, _ = load_policy(Path(path))
         return TrackingController(policy)
 
+    def warm_up(self, ticks: int = 3) -> float:
+        """Run the control law a few ticks on a still reference at the default pose, then forget it.
+
+        The first policy call of a process allocates and selects torch's kernels (measured: a 340 ms stall at
+        the first tick of a realtime trial, long enough for the robot to fall); a node calls this before it
+        serves. Returns the seconds it took."""
+        import time
+
+        from tracker_node.reference import ReferenceArrays
+
+        t0 = time.perf_counter()
+        T, q = 10, self.table.default_pose
+        ref = ReferenceArrays(fps=50.0, root_position=np.tile([0.0, 0.0, 0.78], (T, 1)),
+                              root_orientation=np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)), joint_positions=np.tile(q, (T, 1)),
+                              joint_velocities=np.zeros((T, NUM_JOINTS)), root_linear_velocity_b=np.zeros((T, 3)),
+                              root_angular_velocity_b=np.zeros((T, 3)), foot_contacts=np.ones((T, 2)),
+                              end_effector_positions=np.zeros((T, 1, 3)), name="warm-up")
+        self.start(ref, 0.0)
+        for k in range(ticks):
+            self.step(0.02 * k, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), q.copy(), np.zeros(NUM_JOINTS))
+        self.bank, self.last_target, self.last_q, self.mode = None, None, None, Mode.IDLE
+        if hasattr(self, "ref"):
+            del self.ref
+        return time.perf_counter() - t0
+
     @property
     def name(self) -> str:
         return "policy" if self.policy is not None else "pd-playback"

@@ -20,7 +20,7 @@ import numpy as np
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from style_msgs.action import TrackReference
 from style_msgs.msg import JointTargets, RobotReference, RobotState, TrackingStatus
@@ -30,7 +30,7 @@ from builtin_interfaces.msg import Time
 
 from g1_robot import JOINT_NAMES, repo_root
 from styleg1_bringup.interfaces import READY_LINE, TOPICS
-from styleg1_bringup.realtime import lower_nice, parse_priority, prepare_process, raise_thread_priority
+from styleg1_bringup.realtime import exit_if_shutdown_hangs, GcPauses, freeze_heap, lower_nice, parse_priority, prepare_process, raise_thread_priority
 from tracker_node.controller import Command, Mode, TrackingController
 from tracker_node.reference import ReferenceArrays
 
@@ -162,6 +162,9 @@ class TrackerNode(Node):
         if self.controller.policy is None and args.controller != "pd":
             self.get_logger().warning(f"no policy at {path}: tracking by PD playback of the reference "
                                       f"(zero residual)")
+        warm = self.controller.warm_up()
+        self.get_logger().info(f"controller warmed up in {warm * 1e3:.0f} ms (first-call allocations off the "
+                               f"control path)")
         self.cb = ReentrantCallbackGroup()
         self.lock = threading.RLock()
         self.trial: Trial | None = None
@@ -169,22 +172,31 @@ class TrackerNode(Node):
         self.last_state_wall = time.monotonic()
         self.stale_reported = False
         self.latency = LatencyStats()
+        self.gc_pauses = GcPauses()
         self.resetting = False       # a goal's reset is in flight
         self._idle_last_t = 0.0      # bridge time of the last state answered by the idle hold
         self._idle_from = None       # (bridge time, pose) of the start of the current idle stretch
         self._settling = False
         self.idle_ticks = 0
         self.trials: list[dict] = []  # outcome and latency figures of every trial (written by --stats-out)
-        self.pub_targets = self.create_publisher(JointTargets, "/g1/joint_targets",
-                                                 TOPICS["/g1/joint_targets"].qos(args.mode))
-        self.pub_status = self.create_publisher(TrackingStatus, "/tracker/status", TOPICS["/tracker/status"].qos())
-        self.create_subscription(RobotState, "/g1/state", self.on_state, TOPICS["/g1/state"].qos(args.mode),
-                                 callback_group=self.cb)
+        # The control path lives on a node of its own, spun by a single-threaded executor in its own thread:
+        # rclpy's MultiThreadedExecutor, which the action server needs (its execute callback blocks a worker
+        # for the whole trial), spins hot while submitted callbacks wait for a free worker and then holds the
+        # GIL most of the time (py-spy: 60-85 % of the GIL samples in its dispatch loop), which starved the
+        # state callback for 100-650 ms on 2 shared cores (the realtime falls). Here the state callback runs
+        # inline as soon as its executor wakes.
+        self.control_node = rclpy.create_node("tracker_node_control", context=self.context)
+        self.pub_targets = self.control_node.create_publisher(JointTargets, "/g1/joint_targets",
+                                                              TOPICS["/g1/joint_targets"].qos(args.mode))
+        self.pub_status = self.control_node.create_publisher(TrackingStatus, "/tracker/status",
+                                                             TOPICS["/tracker/status"].qos())
+        self.control_node.create_subscription(RobotState, "/g1/state", self.on_state,
+                                              TOPICS["/g1/state"].qos(args.mode))
         self.reset_client = self.create_client(ResetSim, "/g1/reset", callback_group=self.cb)
         self.action = ActionServer(self, TrackReference, "/tracker/track", execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
                                    callback_group=self.cb)
-        self.create_timer(args.control_period, self.watchdog, callback_group=self.cb)
+        self.control_node.create_timer(args.control_period, self.watchdog)
         self.get_logger().info(f"tracker up: controller '{self.controller.name}', stale after "
                                f"{args.stale_periods} x {args.control_period * 1e3:.0f} ms")
 
@@ -233,6 +245,7 @@ class TrackerNode(Node):
         with self.lock:
             self.trial = trial
             self.latency = LatencyStats()
+            self.gc_pauses.pauses.clear()
             self.last_state_wall = time.monotonic()
             self.stale_reported = False
         self.get_logger().info(f"tracking '{ref.name}' ({ref.duration:.1f} s) from frame {req.start_frame}")
@@ -258,7 +271,8 @@ class TrackerNode(Node):
             goal_handle.succeed()
         else:
             goal_handle.abort()
-        lat = self.latency.summary()
+        lat = {**self.latency.summary(), "gc": self.gc_pauses.summary()}
+        self.gc_pauses.pauses.clear()
         self.trials.append({"reference": ref.name, "success": trial.success, "reason": trial.reason,
                             "tracking_error": trial.error, "ticks": trial.frames_tracked,
                             "ignored_states": trial.ignored_states, "latency": lat})
@@ -313,6 +327,8 @@ class TrackerNode(Node):
     def on_state(self, msg: RobotState) -> None:
         entered = time.monotonic()
         with self.lock:
+            self._locked_at = time.monotonic()
+            self._locked_cpu = time.thread_time()
             trial = self.trial
             if trial is None or trial.done.is_set():
                 self.last_state_wall = entered
@@ -366,8 +382,17 @@ class TrackerNode(Node):
             # fault injection for the tests: the error a negative frame index once raised in TrackingStatus
             raise OverflowError("can't convert negative value to unsigned int (injected by --fault-at-tick)")
         if res.command is not None and not res.done:
+            t_step = time.monotonic()
+            cpu_step = time.thread_time() - self._locked_cpu
             self._send(res.command, t)
-            self.latency.compute.append(time.monotonic() - entered)
+            done = time.monotonic()
+            self.latency.compute.append(done - entered)
+            if done - entered > 0.05:
+                self.get_logger().warning(
+                    f"slow control tick: {1e3 * (done - entered):.0f} ms (waiting for the lock "
+                    f"{1e3 * (self._locked_at - entered):.0f} ms, control law {1e3 * (t_step - self._locked_at):.0f} ms of "
+                    f"which {1e3 * cpu_step:.0f} ms on this thread's CPU, "
+                    f"publish {1e3 * (done - t_step):.0f} ms)")
             trial.frames_tracked += 1
         self._publish_status(res.mode, trial, res.reason)
         if res.done:
@@ -502,18 +527,25 @@ def main(argv: list[str] | None = None) -> int:
             notes.append(f"control threads: {lower_nice(args.nice)}")
     rclpy.init()
     node = TrackerNode(args)
+    if args.mode == "realtime":
+        notes.append(freeze_heap())
     if notes:
         node.get_logger().info("process placement: " + "; ".join(notes))
     ex = MultiThreadedExecutor(num_threads=3)
     ex.add_node(node)
+    ex_control = SingleThreadedExecutor()
+    ex_control.add_node(node.control_node)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     print(f"{READY_LINE} tracker_node pid={os.getpid()}", flush=True)
-    spin = threading.Thread(target=ex.spin, daemon=True)
+    spin = threading.Thread(target=ex.spin, daemon=True, name="action-executor")
     spin.start()
+    spin_control = threading.Thread(target=ex_control.spin, daemon=True, name="control-executor")
+    spin_control.start()
     while not stop.is_set() and rclpy.ok():
         stop.wait(0.1)
+    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
     with node.lock:
         if node.trial is not None:
             node.trial.done.set()
@@ -521,7 +553,9 @@ def main(argv: list[str] | None = None) -> int:
         args.stats_out.parent.mkdir(parents=True, exist_ok=True)
         args.stats_out.write_text(json.dumps({"mode": args.mode, "trials": node.trials, "idle_ticks": node.idle_ticks},
                                              indent=2))
+    ex_control.shutdown(timeout_sec=2.0)
     ex.shutdown(timeout_sec=2.0)
+    node.control_node.destroy_node()
     node.destroy_node()
     if rclpy.ok():
         rclpy.shutdown()
