@@ -56,26 +56,32 @@ def main(argv=None) -> int:
     ap.add_argument("--actions", type=int, default=48)
     ap.add_argument("--guidance", type=float, nargs="*", default=[0.0, 1.0])
     ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--split", default="val", help="val for lever trials; test only for the final report")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fmd-reference", default="train", help="split whose real dataset-2 clips FMD compares with")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     t0 = time.time()
     index = C.load_index(None, 0, None)
-    actions = dataset2_actions(index, a.actions)
+    actions = dataset2_actions(index, a.actions, seed=a.seed, split=a.split)
     den = a.denoiser.resolve() if a.denoiser else (a.model_dir / "denoiser.pt").resolve()
     import os
     rel = os.path.relpath(den, a.model_dir.resolve())
     bundle = GeneratorBundle.load(a.model_dir, denoiser_file=rel)
     net, ck = E.load_eval_net(a.eval_net)
-    real = [index.data(c).features for c in index.clips("val") if c.dataset == "dataset-2"
+    # FMD against the dataset-2 clips of another split (default train), so that the real content clips, whose
+    # FMD is the reference figure, are not part of the set they are compared with (that gave 42 on val)
+    real = [index.data(c).features for c in index.clips(a.fmd_reference) if c.dataset == "dataset-2"
             and index.data(c).features.shape[0] >= 60]
     real_emb = E.score_clips(net, real)["embedding"]
     # the reference FMD: the real content clips themselves (the generator keeps their trajectories) against
     # the real validation set; issue 14 asks for generated FMD <= 2x this
     content_feats = [index.data(x.content).features[:x.frames] for x in actions]
     real_content_fmd = E.fmd(E.score_clips(net, content_feats)["embedding"], real_emb)
-    print(f"[lever_eval] real content clips: FMD {real_content_fmd:.0f}", flush=True)
+    print(f"[lever_eval] {a.split} split, {len(actions)} dataset-2 actions; real content clips: FMD "
+          f"{real_content_fmd:.0f}", flush=True)
     rows = []
     for g in a.guidance:
         gen = generate_set(bundle, index, actions, g, a.steps)
@@ -87,8 +93,8 @@ def main(argv=None) -> int:
         print(f"[lever_eval] {den.name} lambda {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
               f"CRA {100 * row['CRA']:.1f} % FMD {row['FMD']:.0f} FSF {row['FSF']:.4f} contact {row['contact_fraction']:.2f}",
               flush=True)
-    res = {"denoiser": str(den), "actions": len(actions), "split": "val", "rows": rows,
-           "real_content_fmd": real_content_fmd,
+    res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows,
+           "real_content_fmd": real_content_fmd, "fmd_reference": a.fmd_reference,
            "meta": bundle.denoiser_meta if hasattr(bundle, "denoiser_meta") else {}, "wall_s": time.time() - t0}
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -99,6 +99,9 @@ class TickStats:
 
 
 class G1BridgeNode(Node):
+    SUBSTEP_WAKE = 5  # PD steps between wake-ups of the realtime physics thread
+    WAKE_MARGIN_S = 5e-5
+
     def __init__(self, args: argparse.Namespace):
         super().__init__("g1_sim_bridge")
         self.args = args
@@ -349,12 +352,18 @@ class G1BridgeNode(Node):
                         del self._published_wall[k]
 
     def _paced_steps(self) -> None:
+        """Wake every ``SUBSTEP_WAKE`` PD steps (5 ms) and step the physics up to the wall clock: the stretch
+        left at a publication is short, so the state goes out close to its due time (stepping a whole 20 ms
+        period at the publication boundary made the publication jitter ~1.5 ms at p99)."""
         with self.lock:
             self._reanchor(time.perf_counter())
+        wake_every = max(1, min(self._publish_every, self.SUBSTEP_WAKE))
         while not self._stop.is_set():
             with self.lock:
-                next_pub = (self.sim.step_count // self._publish_every + 1) * self._publish_every
-                wake_at = self._t0_wall + (next_pub - self._anchor_step) * self.sim.dt
+                next_wake = (self.sim.step_count // wake_every + 1) * wake_every
+                # just after the step is due: a wake-up a hair early would floor to the step before and leave
+                # the publication for the next wake-up
+                wake_at = self._t0_wall + (next_wake - self._anchor_step) * self.sim.dt + self.WAKE_MARGIN_S
             delay = wake_at - time.perf_counter()
             if delay > 0:
                 self._stop.wait(delay)
