@@ -20,10 +20,11 @@ def run() -> list[tuple[str, float, str]]:
         raise RuntimeError(f"bridge trials failed: realtime {rt.reason!r}, lockstep {ls.reason!r}")
     ticks = rt.bridge_stats["ticks"]
     return [
-        ("pd_loop_period_p99_error_ms", ticks["p99_ms"], f"ms (realtime 1 kHz, {ticks['ticks']} ticks, "
-                                                        f"{ticks['missed']} later than 1 ms)"),
-        ("pd_loop_period_p50_error_ms", ticks["p50_ms"], "ms"),
-        ("bridge_cpu_share", rt.bridge_stats["cpu_share"], "of one core (realtime, 50 Hz state + commands)"),
+        ("stand_pd_period_p99_error_ms", ticks["p99_ms"], f"ms (realtime stand trial, |state publication interval - "
+                                                          f"20 ms|; {ticks['ticks']} PD steps in C, {ticks['missed']} "
+                                                          f"reached > 1 ms late)"),
+        ("stand_pd_period_p50_error_ms", ticks["p50_ms"], "ms"),
+        ("stand_bridge_cpu_share", rt.bridge_stats["cpu_share"], "of one core (realtime stand, pose commander at 50 Hz)"),
         ("bridge_lockstep_realtime_factor", lockstep_rtf,
          "x (simulated s per wall s while commanded, lockstep, commander + recorder over DDS)"),
     ]

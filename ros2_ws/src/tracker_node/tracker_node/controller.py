@@ -77,9 +77,9 @@ class TrackingController:
     def warm_up(self, ticks: int = 3) -> float:
         """Run the control law a few ticks on a still reference at the default pose, then forget it.
 
-        The first policy call of a process allocates and selects torch's kernels (measured: a 340 ms stall at
-        the first tick of a realtime trial, long enough for the robot to fall); a node calls this before it
-        serves. Returns the seconds it took."""
+        The first policy call of a process allocates and selects torch's kernels; a node calls this before it
+        serves so that cost never lands on a control tick. (Measured here: 4 ms in all, so it was not the cause
+        of the realtime stalls, which were the executor's; see tracker_node.node.) Returns the seconds it took."""
         import time
 
         from tracker_node.reference import ReferenceArrays
