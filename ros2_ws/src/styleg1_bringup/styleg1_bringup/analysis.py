@@ -229,28 +229,36 @@ def path_following(ref_root: np.ndarray, exec_root: np.ndarray) -> dict:
 
 
 def trial_window(bag_dir: Path) -> tuple[int, int] | None:
-    """Receive times (ns) of the last trial in a bag: from its first to its last TRACKING status.
+    """Receive times (ns) of the last trial's robot states in a bag.
 
-    The bridge's clock restarts at every reset (and a realtime bridge runs before the trial), so the stamps
-    of a bag repeat: states must be taken by receive time, within one trial, not by stamp."""
-    bag = read_bag(bag_dir, ["/tracker/status"])
-    st = bag.get("/tracker/status")
-    if st is None or not len(st):
+    The bridge's clock restarts at every reset (and a realtime bridge runs before the trial), so a bag's stamps
+    repeat: the trial is found as the last run of TRACKING statuses (their stamps s_lo..s_hi), then the
+    stretch of /g1/state without a clock restart whose stamps cover s_lo..s_hi and whose receive times meet the
+    statuses' (different topics arrive with different delays, so receive times alone are not enough)."""
+    bag = read_bag(bag_dir, ["/tracker/status", "/g1/state"])
+    st, rs = bag.get("/tracker/status"), bag.get("/g1/state")
+    if st is None or not len(st) or rs is None or not len(rs):
         return None
     tracking = np.flatnonzero(st["mode"] == 1)
     if not tracking.size:
         return None
-    t_ns = st.t_ns
-    last = tracking[-1]
-    # walk back from the last TRACKING status to the start of its run (a status of another mode between
-    # two trials, or the clock going back at a reset, ends it)
-    first = last
-    stamp = st.stamp
-    while first > 0 and st["mode"][first - 1] in (1, 2) and stamp[first - 1] <= stamp[first] + 1e-9:
+    last = first = tracking[-1]
+    while first > 0 and st["mode"][first - 1] in (1, 2) and st.stamp[first - 1] <= st.stamp[first] + 1e-9:
         first -= 1
-    # the statuses after it until the trial ended (IDLE after completion, STOPPED after a fall)
-    end = last + 1 if last + 1 < len(t_ns) else last
-    return int(t_ns[first]), int(t_ns[end])
+    s_lo, s_hi = float(st.stamp[first]), float(st.stamp[last])
+    r_lo, r_hi = int(st.t_ns[first]), int(st.t_ns[last])
+    order = np.argsort(rs.t_ns, kind="stable")
+    t_ns, stamp = rs.t_ns[order], rs.stamp[order]
+    cuts = np.flatnonzero(np.diff(stamp) < -1e-6) + 1
+    best = None
+    for seg in np.split(np.arange(t_ns.size), cuts):
+        inside = seg[(stamp[seg] >= s_lo - 1e-6) & (stamp[seg] <= s_hi + 0.02 + 1e-6)]
+        if not inside.size:
+            continue
+        near = (t_ns[inside[-1]] >= r_lo - 2_000_000_000) and (t_ns[inside[0]] <= r_hi + 2_000_000_000)
+        if near:
+            best = (int(t_ns[inside[0]]), int(t_ns[inside[-1]]))
+    return best
 
 
 def executed_motion(bag_dir: Path, t_from: float | None = None,
