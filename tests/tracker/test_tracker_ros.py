@@ -35,10 +35,12 @@ class ActionClient:
                                       lambda m: self.status.append((time.monotonic(), m)), TOPICS["/tracker/status"].qos())
         from nav_msgs.msg import Odometry
 
-        self.pelvis: list[tuple[float, float, float]] = []  # (receive time, x, y) of the simulator's ground truth
+        # (receive time, stamp, x, y) of the simulator's ground truth
+        self.pelvis: list[tuple[float, float, float, float]] = []
         self.node.create_subscription(
             Odometry, "/g1/ground_truth",
-            lambda m: self.pelvis.append((time.monotonic(), m.pose.pose.position.x, m.pose.pose.position.y)),
+            lambda m: self.pelvis.append((time.monotonic(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                                          m.pose.pose.position.x, m.pose.pose.position.y)),
             TOPICS["/g1/ground_truth"].qos())
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
@@ -207,8 +209,10 @@ def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_
     # The bounds catch a robot that stands or steps in place; they are not yet the paper's tracking.
     from styleg1_bringup.analysis import path_following
 
-    tracking = [t for t, m in c.status if m.mode == 1]
-    path = np.array([(x, y, 0.0) for t, x, y in c.pelvis if tracking[0] <= t <= tracking[-1]])
+    # the trial's samples by their stamps (receive times of two topics differ), after the trial's reset
+    tracking = [(t, m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) for t, m in c.status if m.mode == 1]
+    (t_first, s_lo), s_hi = tracking[0], tracking[-1][1]
+    path = np.array([(x, y, 0.0) for t, s, x, y in c.pelvis if t >= t_first - 1.0 and s_lo - 1e-6 <= s <= s_hi + 1e-6])
     p = path_following(ref.root_position, path)
     print(f"\nshipped policy on held-out {key} ({ref.duration:.1f} s): completed, tracking error {res.tracking_error:.4f}, "
           f"path {p}")

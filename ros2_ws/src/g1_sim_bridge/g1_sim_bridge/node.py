@@ -122,6 +122,7 @@ class G1BridgeNode(Node):
         self.create_service(ResetSim, "/g1/reset", self.on_reset)
         self.create_service(Perturb, "/g1/perturb", self.on_perturb)
         self.commands = 0
+        self.reset_count = 0  # served /g1/reset calls, stamped into every state (RobotState.reset_count)
         self.rejected = 0
         self._commands_since_reset = 0
         self._last_error_log = 0.0
@@ -214,8 +215,9 @@ class G1BridgeNode(Node):
                 self.get_logger().error(res.message)
                 return res
             self._commands_since_reset = 0
+            self.reset_count += 1
             self._reanchor(time.perf_counter())
-            res.success = True
+            res.success, res.reset_count = True, self.reset_count
             res.message = f"reset to mode {req.mode}" + (f", randomization seed {req.seed}" if req.randomize else "")
             self.get_logger().info(res.message)
             self.publish_all()
@@ -261,6 +263,7 @@ class G1BridgeNode(Node):
         msg.header.stamp, msg.header.frame_id = stamp, "pelvis"
         msg.status, msg.status_text = int(st.status), st.status_text
         msg.sim_step, msg.last_target_sequence = int(st.sim_step), int(st.last_target_sequence)
+        msg.reset_count = self.reset_count
         msg.joint_names = names
         msg.joint_positions = st.joint_pos.tolist()
         msg.joint_velocities = st.joint_vel.tolist()

@@ -10,6 +10,7 @@ string status_text
 
 uint64 sim_step             # physics steps since the last reset (1 kHz in the bridge)
 uint64 last_target_sequence # JointTargets.sequence applied most recently (0 = none yet)
+uint32 reset_count          # /g1/reset calls served so far: a state from before the latest reset has a smaller one
 
 string[] joint_names        # 29 names, the robot table's order
 float64[] joint_positions   # rad

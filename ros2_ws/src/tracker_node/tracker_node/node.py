@@ -99,6 +99,7 @@ class Trial:
         self.sim_t0 = None
         self.sim_t = None
         self.ignored_states = 0  # states from before the trial's reset, or older than the last one
+        self.min_reset_count = 0  # the bridge's reset_count from the trial's reset on
 
 
 class LatencyStats:
@@ -234,7 +235,7 @@ class TrackerNode(Node):
                 # keep the robot commanded until the reset lands, but answer no state of the reset pose
                 # (its clock restarts, so those are the states stamped earlier than the last one seen)
                 self.resetting = True
-            ok, msg = self._reset_to(req.reference, int(req.start_frame))
+            ok, msg, count = self._reset_to(req.reference, int(req.start_frame))
             if not ok:
                 result.success, result.reason = False, f"reset failed: {msg}"
                 goal_handle.abort()
@@ -242,6 +243,7 @@ class TrackerNode(Node):
             reset_wall = time.monotonic()
         trial = Trial(ref, int(req.start_frame))
         trial.reset_wall = reset_wall
+        trial.min_reset_count = count if req.reset_to_start else 0
         with self.lock:
             self.trial = trial
             self.latency = LatencyStats()
@@ -298,9 +300,10 @@ class TrackerNode(Node):
             trial.success, trial.reason = False, f"tracker_node error in {where}: {type(e).__name__}: {e}"
             trial.done.set()
 
-    def _reset_to(self, ref_msg: RobotReference, frame: int) -> tuple[bool, str]:
+    def _reset_to(self, ref_msg: RobotReference, frame: int) -> tuple[bool, str, int]:
+        """(success, message, the reset_count the states carry from this reset on)."""
         if not self.reset_client.wait_for_service(timeout_sec=10.0):
-            return False, "/g1/reset not available"
+            return False, "/g1/reset not available", 0
         req = ResetSim.Request(mode=ResetSim.Request.MODE_REFERENCE_FRAME, reference=ref_msg, frame=frame,
                                place_on_ground=True)
         # resent every 3 s: a bridge that has just restarted can lose the reply to the first call
@@ -312,8 +315,8 @@ class TrackerNode(Node):
             futs.append(fut)
             if done.wait(3.0) or any(f.done() for f in futs):
                 res = next(f for f in futs if f.done()).result()
-                return bool(res.success), res.message
-        return False, "/g1/reset did not answer"
+                return bool(res.success), res.message, int(res.reset_count)
+        return False, "/g1/reset did not answer", 0
 
     def _finish(self, trial: Trial, success: bool, reason: str) -> None:
         with self.lock:
@@ -347,6 +350,8 @@ class TrackerNode(Node):
         """Whether a state belongs to this trial. Best-effort delivery can hand us a state published before
         the trial's reset (its clock from before the reset, which would start the trial at the wrong time
         and make every later frame index negative) or, rarely, one older than the last one used."""
+        if msg.reset_count < trial.min_reset_count:
+            return False  # published before the trial's reset (in flight while it happened)
         if trial.sim_t is not None and t <= trial.sim_t + 1e-9:
             return False
         if not trial.started and trial.reset_wall is not None:
