@@ -249,7 +249,10 @@ def trial_window(bag_dir: Path) -> tuple[int, int] | None:
     r_lo, r_hi = int(st.t_ns[first]), int(st.t_ns[last])
     order = np.argsort(rs.t_ns, kind="stable")
     t_ns, stamp = rs.t_ns[order], rs.stamp[order]
-    cuts = np.flatnonzero(np.diff(stamp) < -1e-6) + 1
+    # a new clock segment where the stamp goes back or the bridge's reset count changes (an idle lockstep
+    # bridge re-announces its pre-reset state at stamp 0, the same stamp as the reset state's)
+    rc = np.asarray(rs.fields.get("reset_count", np.zeros(len(rs))), dtype=np.int64)[order]
+    cuts = np.flatnonzero((np.diff(stamp) < -1e-6) | (np.diff(rc) != 0)) + 1
     best = None
     for seg in np.split(np.arange(t_ns.size), cuts):
         inside = seg[(stamp[seg] >= s_lo - 1e-6) & (stamp[seg] <= s_hi + 0.02 + 1e-6)]
