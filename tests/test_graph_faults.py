@@ -72,6 +72,12 @@ def closed_trial_bag(job, **req):
     """Run one trial into a bag of its own (the recorder is restarted before and after): independent of what
     the other tests of the module did to the shared graph."""
     job.restart("trial_recorder")
+    # the new recorder has heard the bridge (restart waits for that); make sure it is subscribed to the
+    # tracker's status too before a lockstep trial that lasts well under a second of wall time
+    end = time.monotonic() + 30
+    while job.client.node.count_subscribers("/tracker/status") < 1 and time.monotonic() < end:
+        time.sleep(0.05)
+    time.sleep(1.0)  # discovery is per pair of participants: give the tracker's side the same moment
     o = job.trial(**req)
     time.sleep(0.6)  # one recorder commit period
     bag = job.bags[-1]
