@@ -16,28 +16,10 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
-def _claim_free_domain() -> tuple[int, object]:
-    """A ROS domain no other test run on this machine holds: an exclusive lock on a file per domain, kept
-    for the whole session (two runs that derived the same domain from their PIDs would see each other's
-    nodes). Starts at a random domain so that runs spread out."""
-    import fcntl
-    import tempfile
-
-    start = random.Random(os.getpid()).randint(0, 89)
-    for k in range(90):
-        dom = 10 + (start + k) % 90
-        f = open(Path(tempfile.gettempdir()) / f"styleg1-ros-domain-{dom}.lock", "w")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            continue
-        return dom, f
-    raise RuntimeError("every ROS domain 10..99 is held by another StyleG1 test run")
-
-
 if "ROS_DOMAIN_ID" not in os.environ or os.environ.get("STYLEG1_DOMAIN_AUTO") == "1":
-    _DOMAIN, _DOMAIN_LOCK = _claim_free_domain()  # the lock lives as long as this process
+    from tests.domain import claim_free_domain
+
+    _DOMAIN, _DOMAIN_LOCK = claim_free_domain()  # the lock lives as long as this process
     os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 
 

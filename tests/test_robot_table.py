@@ -53,22 +53,17 @@ def test_bad_names_and_gain_sets_are_refused():
 
 
 def test_each_test_run_claims_a_ros_domain_no_other_run_holds():
-    """conftest claims its ROS domain with a lock: a second claimer skips it (two concurrent runs cannot collide)."""
-    import fcntl
-    import os
-    import tempfile
-    from pathlib import Path
+    """A claimed domain is locked: a second claimer starting at the same domain gets another one, and the
+    first is free again once released (two concurrent test runs cannot collide)."""
+    from tests.domain import claim_free_domain
 
-    dom = int(os.environ["ROS_DOMAIN_ID"])
-    lock = Path(tempfile.gettempdir()) / f"styleg1-ros-domain-{dom}.lock"
-    if os.environ.get("STYLEG1_DOMAIN_AUTO") != "1" and not lock.exists():
-        import pytest
-
-        pytest.skip("ROS_DOMAIN_ID chosen by the caller: nothing claimed")
-    with open(lock, "w") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            held = False
-        except OSError:
-            held = True
-    assert held, f"domain {dom} is not locked by this run"
+    a, fa = claim_free_domain(start=37)
+    try:
+        b, fb = claim_free_domain(start=a - 10)
+        assert b != a
+        fb.close()
+    finally:
+        fa.close()
+    c, fc = claim_free_domain(start=a - 10)
+    fc.close()
+    assert c == a

@@ -48,12 +48,14 @@ class Action:
 
 
 def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frames: int = 200,
-                   split: str = "test") -> list[Action]:
-    """n actions cycling over the split's content clips (shuffled), each with an exemplar of another style."""
+                   split: str = "test", dataset: str | None = None) -> list[Action]:
+    """n actions cycling over the split's content clips (shuffled), each with an exemplar of another style;
+    ``dataset`` restricts contents and exemplars to one data set (e.g. "dataset-2")."""
     from style_gen_node.motion import dataset as D
 
     rng = np.random.default_rng(seed)
-    clips = [c for c in index.clips(split) if index.data(c).features.shape[0] >= min_frames]
+    clips = [c for c in index.clips(split) if index.data(c).features.shape[0] >= min_frames
+             and (dataset is None or c.dataset == dataset)]
     if not clips:
         raise ValueError(f"no {split} clip has {min_frames} frames")
     by_style: dict[str, list] = {}

@@ -20,24 +20,11 @@ from pathlib import Path
 import numpy as np
 
 
-def dataset2_actions(index, n: int, seed: int = 0, split: str = "val", min_frames: int = 60, max_frames: int = 200):
-    from .evaluate import Action
+def dataset2_actions(index, n: int, seed: int = 0, split: str = "val"):
+    """Issue 14's primary protocol: dataset-2 contents, each with a dataset-2 exemplar of another style."""
+    from .evaluate import select_actions
 
-    rng = np.random.default_rng(seed)
-    clips = [c for c in index.clips(split) if c.dataset == "dataset-2" and index.data(c).features.shape[0] >= min_frames]
-    by_style: dict[str, list] = {}
-    for c in clips:
-        by_style.setdefault(c.style, []).append(c)
-    order = [clips[i] for i in rng.permutation(len(clips))]
-    out = []
-    for k in range(n):
-        c = order[k % len(order)]
-        styles = sorted(s for s in by_style if s != c.style)
-        s = styles[int(rng.integers(len(styles)))]
-        e = by_style[s][int(rng.integers(len(by_style[s])))]
-        out.append(Action(c.key, e.key, c.content, c.style, s, int(rng.integers(2 ** 31 - 1)),
-                          int(min(index.data(c).features.shape[0], max_frames))))
-    return out
+    return select_actions(index, n, seed, split=split, dataset="dataset-2")
 
 
 def main(argv=None) -> int:
