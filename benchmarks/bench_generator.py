@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from style_gen_node.models.common import count_parameters
-from style_gen_node.motion.features import FeatureStats
+from human_motion.features import FeatureStats
 from style_gen_node.pipeline import GeneratorBundle, NotTrained
 
 

@@ -6,8 +6,9 @@ import time
 import numpy as np
 import torch
 
-from style_gen_node.motion import dataset as D
-from style_gen_node.motion import features as F
+from human_motion import dataset as D
+from training import datasets as TD
+from human_motion import features as F
 
 
 def run() -> list[tuple[str, float, str]]:
@@ -16,7 +17,7 @@ def run() -> list[tuple[str, float, str]]:
     t0 = time.perf_counter()
     index.preload()
     load_s = time.perf_counter() - t0
-    ds = D.StyleTransferDataset(index, "train", window=196, exemplar_len=60)
+    ds = TD.StyleTransferDataset(index, "train", window=196, exemplar_len=60)
     loader = torch.utils.data.DataLoader(ds, batch_size=32, shuffle=True, num_workers=0)
     next(iter(loader))  # warm the normalised-feature cache
     n, t0 = 0, time.perf_counter()

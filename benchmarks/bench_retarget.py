@@ -21,7 +21,7 @@ def _data_root() -> Path:
 
 def ten_second_clip() -> np.ndarray:
     """300 frames (10 s at 30 Hz) of real walking; the clip is played forward then backward if shorter."""
-    from retarget_node.core import load_bvh_rep103
+    from retarget_node.human_input import load_bvh_rep103
 
     j, _ = load_bvh_rep103(_data_root() / CLIP)
     while j.shape[0] < 300:

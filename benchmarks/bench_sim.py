@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 
 from g1_sim_bridge.batch import BatchConfig, G1Batch
-from g1_sim_bridge.model import ModelConfig
+from g1_robot.model import ModelConfig
 from g1_sim_bridge.sim import G1Sim, SimConfig
 
 

@@ -11,7 +11,8 @@ import pytest
 from g1_robot import DEFAULT_ROOT_HEIGHT, JOINT_NAMES, NUM_JOINTS
 from styleg1_bringup.bag import read_bag
 from styleg1_bringup.graph import Graph, python_module
-from styleg1_bringup.interfaces import BRIDGE_TOPICS, TOPICS
+from styleg1_ros.params import ros_params
+from styleg1_ros.interfaces import BRIDGE_TOPICS, TOPICS
 from styleg1_bringup.recorder import MATCHED_LINE
 from styleg1_bringup.trial import run_stand_trial
 from ros_client import Client
@@ -117,7 +118,7 @@ def test_a_killed_recorder_leaves_a_bag_that_repairs(tmp_path):
     with Graph(tmp_path / "logs") as g:
         g.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out, "--topics", *BRIDGE_TOPICS,
                               "--wait-publishers", *BRIDGE_TOPICS, "--mode", "realtime"))
-        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "realtime"))
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", *ros_params(mode="realtime")))
         assert g.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30)
         time.sleep(2.5)
         g.kill("trial_recorder")
@@ -148,7 +149,7 @@ def commanding_client():
 @pytest.fixture()
 def bridge_graph(tmp_path):
     with Graph(tmp_path / "logs") as g:
-        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", *ros_params(mode="lockstep")))
         yield g
 
 

@@ -48,7 +48,7 @@ def wait_tracking(job, min_frame: int, timeout: float) -> bool:
     """Until a /tracker/status in TRACKING mode past ``min_frame`` arrives (after this call)."""
     from style_msgs.msg import TrackingStatus
 
-    from styleg1_bringup.interfaces import TOPICS
+    from styleg1_ros.interfaces import TOPICS
 
     seen = []
     sub = job.client.node.create_subscription(
@@ -169,7 +169,7 @@ def test_malformed_requests_are_refused_and_nothing_else_is_disturbed(job):
         r = c.call(GenerateMotion, "/style_gen/generate", req, timeout=60)
         assert not r.success and text in r.message, (req.content[:40], r.message)
 
-    from style_gen_node.motion.skeleton import SMPL22_JOINT_NAMES
+    from human_motion.skeleton import SMPL22_JOINT_NAMES
 
     def motion(T: int, fill=0.1) -> HumanMotion:
         m = HumanMotion(fps=20.0, num_frames=T, joint_names=list(SMPL22_JOINT_NAMES))
@@ -198,7 +198,7 @@ def test_malformed_requests_are_refused_and_nothing_else_is_disturbed(job):
         r = c.call(Perturb, "/g1/perturb", Perturb.Request(body="pelvis", force=force, duration_s=dur), timeout=30)
         assert not r.success and text in r.message, r.message
 
-    from tracker_node.node import reference_to_msg
+    from styleg1_ros.messages import reference_to_msg
     from training.tracker.synthetic import synthetic_reference
 
     bad = reference_to_msg(synthetic_reference(1.0))

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from styleg1_ros.params import ros_params
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -75,7 +77,7 @@ def test_an_error_in_a_node_callback_fails_the_trial_and_the_summary_is_written(
     from styleg1_bringup.demo import run
 
     args = _demo_args(tmp_path / "fault", "--realtime", "--track-timeout", "120")
-    args.node_args = {"tracker_node": ["--fault-at-tick", "25"]}
+    args.node_args = {"tracker_node": ros_params(fault_at_tick=25)}
     t = time.monotonic()
     s = run(args)
     assert time.monotonic() - t < 180
@@ -135,18 +137,17 @@ def test_sigterm_stops_the_main_job_its_nodes_and_writes_the_summary(tmp_path):
 def test_feedback_and_frames_are_clipped_to_valid_values():
     from tracker_node.controller import TrackingController
     from tracker_node.node import TrackerNode, Trial
-    from tracker_node.reference import ReferenceArrays
-
     from g1_robot import NUM_JOINTS, robot_table
+    from g1_robot.reference import G1Reference
 
     T = 50
     q = np.tile(robot_table().default_pose, (T, 1))
-    ref = ReferenceArrays.from_object({
-        "fps": np.asarray(50.0), "root_position": np.tile([0.0, 0.0, 0.78], (T, 1)),
-        "root_orientation": np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)), "joint_positions": q,
-        "joint_velocities": np.zeros((T, NUM_JOINTS)), "root_linear_velocity_b": np.zeros((T, 3)),
-        "root_angular_velocity_b": np.zeros((T, 3)), "foot_contacts": np.ones((T, 2)),
-        "end_effector_positions": np.zeros((T, 1, 3))}, name="stand")
+    ref = G1Reference(
+        fps=50.0, root_position=np.tile([0.0, 0.0, 0.78], (T, 1)),
+        root_orientation=np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)), joint_positions=q,
+        joint_velocities=np.zeros((T, NUM_JOINTS)), root_linear_velocity_b=np.zeros((T, 3)),
+        root_angular_velocity_b=np.zeros((T, 3)), foot_contacts=np.ones((T, 2)),
+        end_effector_positions=np.zeros((T, 1, 3)), reference_id="stand").checked()
     c = TrackingController(None)
     c.start(ref, t0=5.0)
     # a state stamped before the start (the pre-reset clock of a best-effort sample): frame 0, not -k

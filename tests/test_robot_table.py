@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from g1_robot import JOINT_NAMES, NUM_JOINTS, action_scale, mjcf_path, robot_table
+from g1_robot import ACTION_SCALE_RAD, JOINT_NAMES, NUM_JOINTS, mjcf_path, robot_table
 
 
 def test_joint_order_matches_the_mjcf_hinges():
@@ -37,7 +37,10 @@ def test_motor_figures_and_derived_gains():
     assert kp[knee] == pytest.approx(t.armature[knee] * wn**2)
     assert kd[knee] == pytest.approx(4 * t.armature[knee] * wn)
     assert kp[ankle] == pytest.approx(28.5, abs=0.1)  # the figure SPEC section 13 quotes
-    assert action_scale("motor")[knee] == pytest.approx(0.25 * 139.0 / kp[knee])
+    # one action scale, the robot table's, is what a policy is built with
+    from tracker_node.policy import PolicyConfig
+
+    assert PolicyConfig().action_scale == ACTION_SCALE_RAD
     kp_s, _ = t.gains("stiff")
     assert (kp_s >= kp).all()
 

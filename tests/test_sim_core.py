@@ -4,7 +4,7 @@ import pytest
 
 from g1_robot import JOINT_NAMES, NUM_JOINTS
 from g1_sim_bridge.batch import BatchConfig, G1Batch
-from g1_sim_bridge.model import ModelConfig
+from g1_robot.model import ModelConfig
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig, SimStatus
 
 

@@ -28,8 +28,10 @@ import numpy as np
 import torch
 import torch.nn.functional as Fn
 
-from style_gen_node.motion import dataset as D
-from style_gen_node.motion import eval_nets as E
+from human_motion import dataset as D
+from human_motion import labels as L
+from training import datasets as TD
+from human_motion import eval_nets as E
 
 CKPT_NAME = "motion_eval_net.pt"
 CARD_BEGIN = "<!-- BEGIN eval_classifiers metrics (written by training/eval_classifiers.py) -->"
@@ -70,7 +72,7 @@ def _subset(clips: list, n: int) -> list:
     return [clips[int(i * step)] for i in range(n)]
 
 
-def _evaluate(model: E.MotionEvalNet, ds: D.MotionWindowDataset) -> dict:
+def _evaluate(model: E.MotionEvalNet, ds: TD.MotionWindowDataset) -> dict:
     feats = [ds.index.data(c).features for c in ds.clips]
     out = E.score_clips(model, feats, ds.window, stride=ds.stride)
     styles = np.array([c.style_id for c in ds.clips])
@@ -87,8 +89,8 @@ def _evaluate(model: E.MotionEvalNet, ds: D.MotionWindowDataset) -> dict:
     return res, out
 
 
-def _window_ds(index, split, args, train, clips=None) -> D.MotionWindowDataset:
-    return D.MotionWindowDataset(index, split, window=args.window, train=train,
+def _window_ds(index, split, args, train, clips=None) -> TD.MotionWindowDataset:
+    return TD.MotionWindowDataset(index, split, window=args.window, train=train,
                                  samples_per_epoch=args.samples_per_epoch, min_len=args.min_len, stride=args.stride,
                                  seed=args.seed, clips=clips)
 
@@ -181,7 +183,7 @@ def main(argv=None) -> dict:
     print(f"  skipped as shorter than 20 frames: {train_ds.skipped + val_ds.skipped + test_ds.skipped}", flush=True)
 
     torch.manual_seed(args.seed)
-    model = E.MotionEvalNet(len(D.STYLES), len(D.CONTENTS), hidden=args.hidden, layers=args.layers,
+    model = E.MotionEvalNet(len(L.STYLES), len(L.CONTENTS), hidden=args.hidden, layers=args.layers,
                             dropout=args.dropout)
     # input normalisation from the training windows only
     with torch.no_grad():
@@ -267,7 +269,7 @@ def main(argv=None) -> dict:
     val, _ = _evaluate(model, val_ds)
     test, test_out = _evaluate(model, test_ds)
     by_ds = {}
-    for name in D.DATASETS:
+    for name in L.DATASETS:
         cl = [c for c in test_ds.clips if c.dataset == name]
         if cl:
             by_ds[name] = _evaluate(model, _window_ds(index, "test", args, False, cl))[0]
@@ -293,7 +295,7 @@ def main(argv=None) -> dict:
             "fps": D.FPS, "pipeline": D.PIPELINE_VERSION, "best_epoch": best_epoch,
             "test_style_clip": test["style_clip"], "test_content_clip": test["content_clip"],
             "test_style_win": test["style_win"], "test_content_win": test["content_win"]}
-    E.save_eval_net(out / CKPT_NAME, model, D.STYLES, D.CONTENTS, meta)
+    E.save_eval_net(out / CKPT_NAME, model, L.STYLES, L.CONTENTS, meta)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
     block = _card_block(metrics)
     if args.card and not update_card(Path(args.card), block):

@@ -35,12 +35,12 @@ def is_trained(ckpt: Path) -> bool:
 
 
 def real_test_refs(refs: Path, split: Path, max_refs: int) -> list[Path]:
-    from tracker_node.reference import ReferenceArrays
+    from g1_robot.reference import G1Reference
     from training.tracker.train import clip_content
 
     allowed = set(json.loads(split.read_text())["splits"]["test"])
     files = [f for f in sorted(refs.rglob("*.npz")) if f.stem in allowed and clip_content(f.stem) in WALK_CONTENTS]
-    files = [f for f in files if ReferenceArrays.feasible(f)[0]]
+    files = [f for f in files if G1Reference.stored_feasibility(f)[0]]
     return files[:max_refs] if max_refs else files
 
 

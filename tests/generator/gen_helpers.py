@@ -20,7 +20,7 @@ from style_gen_node.models.common import checkpoint_payload  # noqa: E402
 from style_gen_node.models.denoiser import Denoiser  # noqa: E402
 from style_gen_node.models.style_encoder import StyleEncoder  # noqa: E402
 from style_gen_node.models.vae import MotionVAE  # noqa: E402
-from style_gen_node.motion.features import FEATURE_DIM, FeatureStats  # noqa: E402
+from human_motion.features import FEATURE_DIM, FeatureStats  # noqa: E402
 from style_gen_node.pipeline import GeneratorBundle, save_checkpoint  # noqa: E402
 from training.generator.configs import SIZES, VARIANTS, denoiser_config  # noqa: E402
 

@@ -25,7 +25,7 @@ def test_evaluation_tables_are_computed_cached_and_reported(tiny_dir, tmp_path, 
     assert ref["SRA"] <= 0.2 and ref["SRA_content_style"] >= 0.5
     # the scores are those of the cached generations: recomputed here from the stored features and joints
     # with the evaluation network, they agree exactly (a table that reported anything else would fail)
-    from style_gen_node.motion import eval_nets as E
+    from human_motion import eval_nets as E
 
     net, ck = E.load_eval_net("models/eval/motion_eval_net.pt")
     actions = [GE.Action(**a) for a in json.loads(next((out / "cache").rglob("actions.json")).read_text())]
@@ -58,8 +58,8 @@ def test_evaluation_tables_are_computed_cached_and_reported(tiny_dir, tmp_path, 
 def test_simulated_success_of_a_real_walk(shared_data, tmp_path):
     """The SR column's path: a walking motion (here a real test-split clip through J(.)) is retargeted and
     tracked by the shipped policy; a clip that is not walking-type is left out of the SR."""
-    from style_gen_node.motion import dataset as D
-    from style_gen_node.motion import features as F
+    from human_motion import dataset as D
+    from human_motion import features as F
 
     index = D.MotionIndex.build(shared_data, seed=0)
     clip = next(c for c in index.clips("test") if c.content == "walk")
@@ -94,7 +94,7 @@ def test_vae_ceiling_of_the_shipped_vae(shared_data, capsys):
 
 def test_paired_fsf_is_also_compared_where_both_clips_have_contacts(tmp_path):
     """A clip that never touches the floor has FSF 0 by construction; the paired table says so."""
-    from style_gen_node.motion.metrics import FEET
+    from human_motion.metrics import FEET
 
     T = 40
     rng = np.random.default_rng(0)

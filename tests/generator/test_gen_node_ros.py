@@ -7,7 +7,8 @@ import time
 import pytest
 
 from styleg1_bringup.graph import Graph, python_module
-from styleg1_bringup.interfaces import TOPICS
+from styleg1_ros.params import ros_params
+from styleg1_ros.interfaces import TOPICS
 from ros_client import Client as RosClient
 
 pytestmark = pytest.mark.ros
@@ -40,8 +41,8 @@ class Client(RosClient):
         return fut.result()
 
 
-def _node(model_dir, *extra):
-    return python_module("style_gen_node", "style_gen_node.node", "--model-dir", model_dir, *extra)
+def _node(model_dir, **extra):
+    return python_module("style_gen_node", "style_gen_node.node", *ros_params(model_dir=model_dir, **extra))
 
 
 def test_untrained_node_refuses_clearly(untrained_dir, tmp_path):
@@ -60,7 +61,7 @@ def test_untrained_node_refuses_clearly(untrained_dir, tmp_path):
 
 def test_node_generates_refuses_bad_input_and_queues_concurrent_requests(tiny_dir, tmp_path):
     with Graph(tmp_path / "logs") as g:
-        g.start(_node(tiny_dir, "--allowed-root", tmp_path), wait_ready=60)
+        g.start(_node(tiny_dir, allowed_root=[tmp_path]), wait_ready=60)
         c = Client()
         try:
             c.subscribe()

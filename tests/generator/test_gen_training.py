@@ -10,7 +10,7 @@ import torch
 
 from gen_helpers import synthetic_features, tiny_models
 from style_gen_node.diffusion import NoiseSchedule
-from style_gen_node.motion.features import FeatureStats
+from human_motion.features import FeatureStats
 from training.generator import physics as P
 from training.generator.configs import VARIANTS
 from training.generator.train_diffusion import Frozen, diffusion_loss

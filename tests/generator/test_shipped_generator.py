@@ -19,8 +19,8 @@ N_ACTIONS = 16
 def scores(shared_data):
     import torch
 
-    from style_gen_node.motion import eval_nets as E
-    from style_gen_node.motion.features import joints_from_features
+    from human_motion import eval_nets as E
+    from human_motion.features import joints_from_features
     from style_gen_node.pipeline import GeneratorBundle
     from training.generator import common as C
     from training.generator.evaluate import generate_set, kinematic_scores, recognition_scores

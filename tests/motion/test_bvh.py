@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from style_gen_node.motion import bvh as B
-from style_gen_node.motion.skeleton import BANDAI_NAMCO_MAPPING, NUM_JOINTS
+from human_motion import bvh as B
+from human_motion.skeleton import BANDAI_NAMCO_MAPPING, NUM_JOINTS
 
 GOOD = """HIERARCHY
 ROOT Hips

@@ -11,15 +11,17 @@ import numpy as np
 import pytest
 import torch
 
-from style_gen_node.motion import dataset as D
-from style_gen_node.motion.features import FEATURE_DIM, FeatureStats
+from human_motion import dataset as D
+from human_motion import labels as L
+from training import datasets as TD
+from human_motion.features import FEATURE_DIM, FeatureStats
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SPLIT_JSON = REPO_ROOT / "models" / "eval" / "split.json"
 
 
 @pytest.fixture(scope="module")
-def clips(shared_data: Path) -> list[D.Clip]:
+def clips(shared_data: Path) -> list[L.Clip]:
     return D.build_index(shared_data)
 
 
@@ -36,16 +38,16 @@ def small_index(clips) -> D.MotionIndex:
 
 
 def test_vocabulary_maps_synonyms_and_keeps_raw(clips):
-    assert D.unify_style("old", "dataset-1") == "elderly"
-    assert D.unify_style("tired", "dataset-1") == "exhausted"
-    assert D.unify_style("childish", "dataset-1") == "youthful"
-    assert D.unify_style("masculinity", "dataset-1") == "masculine"
-    assert D.unify_style("elderly", "dataset-2") == "elderly"
-    assert len(D.STYLES) == 15 and "old" not in D.STYLES
-    assert D.style_id("old") == D.style_id("elderly")
+    assert L.unify_style("old", "dataset-1") == "elderly"
+    assert L.unify_style("tired", "dataset-1") == "exhausted"
+    assert L.unify_style("childish", "dataset-1") == "youthful"
+    assert L.unify_style("masculinity", "dataset-1") == "masculine"
+    assert L.unify_style("elderly", "dataset-2") == "elderly"
+    assert len(L.STYLES) == 15 and "old" not in L.STYLES
+    assert L.style_id("old") == L.style_id("elderly")
     raw = {c.raw_style for c in clips if c.dataset == "dataset-1"}
     assert {"old", "tired", "childish", "masculinity"} <= raw  # raw labels kept
-    assert {c.style for c in clips} == set(D.STYLES)
+    assert {c.style for c in clips} == set(L.STYLES)
 
 
 def test_index_matches_manifest_and_names(clips, shared_data):
@@ -53,9 +55,9 @@ def test_index_matches_manifest_and_names(clips, shared_data):
     assert sum(c.dataset == "dataset-1" for c in clips) == 142
     assert sum(c.dataset == "dataset-2" for c in clips) == 357
     for c in clips:
-        d, content, raw, take = D.parse_clip_name(c.path.name)
+        d, content, raw, take = L.parse_clip_name(c.path.name)
         assert (d, content, raw, take) == (c.dataset, c.content, c.raw_style, c.take)
-        assert c.style == D.unify_style(raw, d)
+        assert c.style == L.unify_style(raw, d)
     # the JSON sidecar labels index the cfg label files; spot-check one clip per part
     for c in (clips[0], clips[-1]):
         lab = json.loads(c.path.with_suffix(".json").read_text())
@@ -79,7 +81,7 @@ def test_split_deterministic_and_disjoint_by_take(clips):
         if g[0] == "dataset-2":
             assert set(parts) == {"train", "val", "test"}, g  # every group has held-out takes
     for part in ("train", "val", "test"):  # every style in every part
-        assert {c.style for c in clips if a[c.key] == part} == set(D.STYLES)
+        assert {c.style for c in clips if a[c.key] == part} == set(L.STYLES)
     d1_held = [c for c in clips if c.dataset == "dataset-1" and a[c.key] != "train"]
     train_contents = {c.content for c in clips if a[c.key] == "train"}
     assert {c.content for c in d1_held} <= train_contents
@@ -95,16 +97,16 @@ def test_split_matches_the_recorded_one(clips):
 
 
 def test_bad_labels_and_missing_files_error_clearly(tmp_path):
-    with pytest.raises(D.LabelError, match="unknown style 'sleepy'"):
-        D.parse_clip_name("dataset-1_walk_sleepy_001.bvh")
-    with pytest.raises(D.LabelError, match="unknown content 'fly'"):
-        D.parse_clip_name("dataset-2_fly_normal_001.bvh")
-    with pytest.raises(D.LabelError, match="label scheme"):
-        D.parse_clip_name("walk_normal.bvh")
-    with pytest.raises(D.LabelError):
-        D.style_id("sleepy")
-    with pytest.raises(D.LabelError):
-        D.content_id("fly")
+    with pytest.raises(L.LabelError, match="unknown style 'sleepy'"):
+        L.parse_clip_name("dataset-1_walk_sleepy_001.bvh")
+    with pytest.raises(L.LabelError, match="unknown content 'fly'"):
+        L.parse_clip_name("dataset-2_fly_normal_001.bvh")
+    with pytest.raises(L.LabelError, match="label scheme"):
+        L.parse_clip_name("walk_normal.bvh")
+    with pytest.raises(L.LabelError):
+        L.style_id("sleepy")
+    with pytest.raises(L.LabelError):
+        L.content_id("fly")
     with pytest.raises(FileNotFoundError, match="not found"):
         D.load_clip(tmp_path / "nope.bvh")
     with pytest.raises(FileNotFoundError):
@@ -113,7 +115,7 @@ def test_bad_labels_and_missing_files_error_clearly(tmp_path):
     root.mkdir()
     head = "file,dataset,content,style,take,frames,fps,seconds,content_id,style_id\n"
     (root / "manifest.csv").write_text(head + "d/dataset-1_walk_proud_001.bvh,dataset-1,walk,sad,001,10,30,1,0,0\n")
-    with pytest.raises(D.LabelError, match="disagrees"):
+    with pytest.raises(L.LabelError, match="disagrees"):
         D.build_index(tmp_path)
     (root / "manifest.csv").write_text(head + "d/dataset-1_walk_proud_001.bvh,dataset-1,walk,proud,001,10,30,1,0,0\n")
     with pytest.raises(FileNotFoundError, match="dataset-1_walk_proud_001.bvh"):
@@ -140,7 +142,7 @@ def test_feature_stats_from_train_only(small_index, tmp_path):
 
 def test_style_transfer_items(small_index):
     for split in ("train", "test"):
-        ds = D.StyleTransferDataset(small_index, split, window=196, exemplar_len=60)
+        ds = TD.StyleTransferDataset(small_index, split, window=196, exemplar_len=60)
         by_key = {c.key: c for c in small_index.all_clips}
         for i in range(len(ds)):
             it = ds[i]
@@ -154,7 +156,7 @@ def test_style_transfer_items(small_index):
             assert ex.style_id == int(it["style"]) == int(it["content_style"])  # ... of the target style
             assert small_index.split[ex.key] == it["exemplar_split"]
             assert int(it["content_label"]) == by_key[it["content_key"]].content_id
-    ds = D.StyleTransferDataset(small_index, "train", target="random", seed=3)
+    ds = TD.StyleTransferDataset(small_index, "train", target="random", seed=3)
     batch = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
     assert (batch["style"] != batch["content_style"]).all()
     for k, s in zip(batch["exemplar_key"], batch["style"]):
@@ -164,15 +166,15 @@ def test_style_transfer_items(small_index):
     ds.set_epoch(0)
     assert a["exemplar_key"] == ds[1]["exemplar_key"]  # deterministic per (seed, epoch, index)
     with pytest.raises(ValueError):
-        D.StyleTransferDataset(small_index, "train", target="nonsense")
+        TD.StyleTransferDataset(small_index, "train", target="nonsense")
     lone = small_index.clips("train")[0]  # a style with a single clip has no exemplar: clear error
-    one = D.StyleTransferDataset(D.MotionIndex([lone], {lone.key: "train"}), "train")
+    one = TD.StyleTransferDataset(D.MotionIndex([lone], {lone.key: "train"}), "train")
     with pytest.raises(ValueError, match="no exemplar clip of style"):
         one[0]
 
 
 def test_paired_items_take_the_content_from_another_style_of_the_same_content(small_index):
-    ds = D.StyleTransferDataset(small_index, "train", window=196, exemplar_len=60, pair_prob=1.0, seed=1)
+    ds = TD.StyleTransferDataset(small_index, "train", window=196, exemplar_len=60, pair_prob=1.0, seed=1)
     by_key = {c.key: c for c in small_index.all_clips}
     paired = 0
     for i in range(len(ds)):
@@ -188,14 +190,14 @@ def test_paired_items_take_the_content_from_another_style_of_the_same_content(sm
             assert src.key == tgt.key
             torch.testing.assert_close(it["source"], it["content"])
     assert paired > 0
-    plain = D.StyleTransferDataset(small_index, "train", window=196, exemplar_len=60)  # default: no pairing
+    plain = TD.StyleTransferDataset(small_index, "train", window=196, exemplar_len=60)  # default: no pairing
     assert all(plain[i]["source_key"] == plain[i]["content_key"] for i in range(len(plain)))
     with pytest.raises(ValueError, match="pair_prob"):
-        D.StyleTransferDataset(small_index, "train", pair_prob=1.5)
+        TD.StyleTransferDataset(small_index, "train", pair_prob=1.5)
 
 
 def test_window_dataset(small_index):
-    tr = D.MotionWindowDataset(small_index, "train", window=60, samples_per_epoch=32)
+    tr = TD.MotionWindowDataset(small_index, "train", window=60, samples_per_epoch=32)
     b = tr.batch(range(32))
     assert b["features"].shape == (32, 60, FEATURE_DIM) and b["mask"].shape == (32, 60)
     assert (b["mask"].sum(1) >= 1).all()
@@ -203,14 +205,14 @@ def test_window_dataset(small_index):
     b1 = tr.batch(range(32))
     tr.set_epoch(1)
     torch.testing.assert_close(tr.batch(range(32))["features"], b1["features"])
-    ev = D.MotionWindowDataset(small_index, "test", window=60, stride=30)
+    ev = TD.MotionWindowDataset(small_index, "test", window=60, stride=30)
     assert not ev.train and len(ev) == len(ev.windows) >= len(ev.clips)
     for ci, c in enumerate(ev.clips):  # the windows cover every frame of every clip
         T = small_index.data(c).num_frames
         covered = np.zeros(T, bool)
-        for cj, s, L in ev.windows:
+        for cj, s, n in ev.windows:
             if cj == ci:
-                covered[s:s + L] = True
+                covered[s:s + n] = True
         assert covered.all()
     with pytest.raises(ValueError, match="unknown split"):
         small_index.clips("holdout")

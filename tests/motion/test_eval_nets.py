@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from style_gen_node.motion import dataset as D
-from style_gen_node.motion import eval_nets as E
+from human_motion import dataset as D
+from human_motion import labels as L
+from training import datasets as TD
+from human_motion import eval_nets as E
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 EVAL_DIR = REPO_ROOT / "models" / "eval"
@@ -33,7 +35,7 @@ def test_checkpoint_is_small_and_loads_weights_only(shipped):
     assert CKPT.stat().st_size < 4_000_000
     raw = torch.load(str(CKPT), map_location="cpu", weights_only=True)
     assert raw["format"] == E.CHECKPOINT_FORMAT
-    assert raw["styles"] == list(D.STYLES) and raw["contents"] == list(D.CONTENTS)
+    assert raw["styles"] == list(L.STYLES) and raw["contents"] == list(L.CONTENTS)
     model, ck, _ = shipped
     assert not any(p.requires_grad for p in model.parameters()) and not model.training
 
@@ -42,7 +44,7 @@ def test_recorded_test_accuracy_reproduces(shipped, shared_data):
     model, ck, metrics = shipped
     index = D.MotionIndex.build(shared_data, seed=ck["meta"]["seed"])
     assert index.record()["sha1"] == ck["meta"]["split_sha1"] == metrics["split_sha1"]
-    ds = D.MotionWindowDataset(index, "test", window=ck["meta"]["window"], stride=ck["meta"]["stride"])
+    ds = TD.MotionWindowDataset(index, "test", window=ck["meta"]["window"], stride=ck["meta"]["stride"])
     out = E.score_clips(model, [index.data(c).features for c in ds.clips], ds.window, ds.stride)
     styles = np.array([c.style_id for c in ds.clips])
     contents = np.array([c.content_id for c in ds.clips])
@@ -86,7 +88,7 @@ def test_fmd_zero_for_same_set_and_grows_with_shift():
 
 
 def test_network_is_differentiable_through_J():
-    model = E.MotionEvalNet(len(D.STYLES), len(D.CONTENTS), hidden=16, layers=2)
+    model = E.MotionEvalNet(len(L.STYLES), len(L.CONTENTS), hidden=16, layers=2)
     x = torch.randn(2, 30, 263, requires_grad=True) * 0.01
     mask = torch.ones(2, 30, dtype=torch.bool)
     mask[1, 20:] = False

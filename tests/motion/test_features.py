@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from style_gen_node.motion import bvh as B
-from style_gen_node.motion import features as F
-from style_gen_node.motion.metrics import contact_frames
-from style_gen_node.motion.skeleton import FEET, bone_lengths, skeleton_offsets
+from human_motion import bvh as B
+from human_motion import features as F
+from human_motion.metrics import contact_frames
+from human_motion.skeleton import FEET, bone_lengths, skeleton_offsets
 
 # SOURCE.md bounds (features(new_joints) vs new_joint_vecs[:169]). They are quoted to 1-2
 # significant digits (our errors land at 3.02e-4 and 4.14e-4 against "3e-4" and "4e-4"), so

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from style_gen_node.motion import bvh as B
-from style_gen_node.motion import metrics as M
+from human_motion import bvh as B
+from human_motion import metrics as M
 
 
 def _feet(T: int, step_l: float, step_r: float, h: float = 0.01) -> np.ndarray:

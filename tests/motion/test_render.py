@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from style_gen_node.motion import render as R
-from style_gen_node.motion.bvh import load_bvh_smpl22
-from style_gen_node.motion.features import extract_features
+from human_motion import render as R
+from human_motion.bvh import load_bvh_smpl22
+from human_motion.features import extract_features
 
 D1 = "bandai_namco_motion/dataset/Bandai-Namco-Research-Motiondataset-1/data/"
 D2 = "bandai_namco_motion/dataset/Bandai-Namco-Research-Motiondataset-2/data/"

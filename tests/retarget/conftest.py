@@ -23,7 +23,7 @@ def clip_path(root: Path, name: str) -> Path:
 @pytest.fixture(scope="session")
 def clip(shared_data):
     """Load a clip by name as (joints (T,22,3) REP-103, fps)."""
-    from retarget_node.core import load_bvh_rep103
+    from retarget_node.human_input import load_bvh_rep103
 
     cache: dict = {}
 

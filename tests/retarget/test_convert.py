@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from g1_robot import END_EFFECTOR_BODIES, JOINT_NAMES
-from retarget_node.convert import (human_motion_to_joints, joints_to_human_motion, msg_to_reference,
-                                   reference_to_msg)
-from retarget_node.core import RetargetError
-from style_gen_node.motion.skeleton import SMPL22_JOINT_NAMES
+from human_motion.skeleton import SMPL22_JOINT_NAMES
+from retarget_node.convert import human_motion_to_joints, joints_to_human_motion
+from retarget_node.config import RetargetError
+from styleg1_ros.messages import reference_from_msg, reference_to_msg
 
 WALK = "dataset-2_walk_normal_001"
 
@@ -60,7 +60,7 @@ def test_reference_message_roundtrip(retargeted):
     assert len(msg.root_orientation) == 4 * T and len(msg.joint_positions) == 29 * T
     assert len(msg.foot_contacts) == 2 * T
     assert msg.feasibility.feasible == ref.feasibility.feasible
-    back = msg_to_reference(msg)
+    back = reference_from_msg(msg)
     for k in ("root_position", "root_orientation", "joint_positions", "joint_velocities", "root_linear_velocity_b",
               "root_angular_velocity_b", "foot_contacts", "end_effector_positions"):
         assert np.allclose(getattr(back, k), getattr(ref, k)), k
@@ -70,11 +70,10 @@ def test_reference_message_roundtrip(retargeted):
 
 def test_the_sim_bridge_can_start_from_a_reference_frame(retargeted):
     """The bridge's reader of RobotReference accepts what the retargeter writes."""
-    from g1_sim_bridge.ros_convert import reference_frame_pose
     from style_msgs.msg import RobotReference
 
     ref = retargeted(WALK)
     msg = reference_to_msg(ref, RobotReference)
-    pose = reference_frame_pose(msg, 10)
+    pose = reference_from_msg(msg, min_frames=1).frame_pose(10)
     assert np.allclose(pose.joint_pos, ref.joint_positions[10])
     assert np.allclose(pose.root_pos, ref.root_position[10])

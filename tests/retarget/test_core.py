@@ -6,11 +6,11 @@ import pinocchio as pin
 import pytest
 
 from g1_robot import END_EFFECTOR_BODIES, JOINT_NAMES, robot_table
-from retarget_node import core
+from retarget_node import config, core, human_input, ik, quality, targets
 from retarget_node.filtering import clean_mask, savgol, segments
 from retarget_node.robot_model import g1_kinematics
-from style_gen_node.motion import bvh, metrics
-from style_gen_node.motion.skeleton import JOINT_INDEX as H
+from human_motion import bvh, metrics
+from human_motion.skeleton import JOINT_INDEX as H
 
 WALK = "dataset-2_walk_normal_001"
 RUN = "dataset-2_run_normal_001"
@@ -42,7 +42,7 @@ def test_box_qp_matches_a_projected_gradient_solution():
         g = rng.normal(size=8) * 3
         lo, hi = -np.abs(rng.normal(size=8)) * 0.3, np.abs(rng.normal(size=8)) * 0.3
         lo[:2], hi[:2] = -np.inf, np.inf
-        x = core.box_qp(H_, g, lo, hi)
+        x = ik.box_qp(H_, g, lo, hi)
         assert np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
         y = np.clip(np.zeros(8), lo, hi)  # reference: projected gradient, many iterations
         step = 1.0 / np.linalg.eigvalsh(H_).max()
@@ -66,13 +66,13 @@ def test_savgol_keeps_cubics_and_removes_noise():
 def test_scaling_comes_from_bone_lengths(clip):
     kin = g1_kinematics()
     j, fps = clip(WALK)
-    sc = core.compute_scaling(j, kin)
+    sc = targets.compute_scaling(j, kin)
     # GMR's rule of thumb (legs ~0.9, arms ~0.8 x height/1.8 m) for this ~1.5 m actor: 0.74..0.80
     for s in (sc.thigh, sc.shin, sc.upper_arm, sc.forearm, sc.leg):
         assert 0.65 < s < 0.95
-    j30, smooth, _ = core.prepare_human(j, fps)
-    st = core.human_contacts(j30)
-    tg = core.build_targets(smooth, st, sc, kin)
+    j30, smooth, _ = human_input.prepare_human(j, fps)
+    st = human_input.human_contacts(j30)
+    tg = targets.build_targets(smooth, st, sc, kin)
     thigh = np.linalg.norm(tg.knee_rel, axis=-1)
     assert np.median(thigh) == pytest.approx(kin.seg["thigh"], rel=0.03)
     upper = np.linalg.norm(tg.elbow_rel, axis=-1)
@@ -82,7 +82,7 @@ def test_scaling_comes_from_bone_lengths(clip):
 @pytest.mark.parametrize("name", [WALK, RUN, TURN, WALK1])
 def test_real_walking_clips_meet_the_figures(retargeted, name):
     ref = retargeted(name)
-    m = core.human_metrics(ref)
+    m = quality.human_metrics(ref)
     t = robot_table()
     # joint limits are constraints of the IK: nothing had to be clamped
     assert m["joint_limit_violations"] == 0
@@ -171,8 +171,10 @@ def test_demands_beyond_the_limits_stay_inside_them(clip):
 def test_reference_npz_roundtrip(retargeted, tmp_path):
     ref = retargeted(WALK)
     ref.save(tmp_path / "r.npz")
-    back = core.G1Reference.load(tmp_path / "r.npz")
-    for k in core.G1Reference._ARRAYS:
+    from g1_robot.reference import ARRAY_FIELDS, G1Reference
+
+    back = G1Reference.load(tmp_path / "r.npz")
+    for k in ARRAY_FIELDS:
         assert np.array_equal(getattr(back, k), getattr(ref, k)), k
     assert back.feasibility.as_dict() == ref.feasibility.as_dict()
     assert back.info["joint_limit_violations"] == 0
@@ -186,7 +188,7 @@ def test_reference_npz_roundtrip(retargeted, tmp_path):
 ])
 def test_bad_inputs_raise_clear_errors(clip, bad, needle):
     j, fps = clip(WALK)
-    with pytest.raises(core.RetargetError, match=needle):
+    with pytest.raises(config.RetargetError, match=needle):
         core.retarget(bad(j[:60]), fps)
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from g1_robot import JOINT_NAMES
 from styleg1_bringup.graph import Graph, python_module
-from styleg1_bringup.interfaces import TOPICS
+from styleg1_ros.interfaces import TOPICS
 from ros_client import Client
 
 pytestmark = pytest.mark.ros

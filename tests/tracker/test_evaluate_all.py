@@ -1,10 +1,8 @@
 """The tracker table of `make evaluate` (training.evaluate_all.tracker_table) on one synthetic reference."""
 from __future__ import annotations
 
-import dataclasses
 import json
 
-import numpy as np
 
 from training import evaluate_all as EA
 from training.tracker.synthetic import synthetic_reference
@@ -13,7 +11,7 @@ from training.tracker.synthetic import synthetic_reference
 def test_tracker_table_rows_for_every_variant(tmp_path):
     ref = synthetic_reference(2.0)
     f = tmp_path / "synthetic.npz"
-    np.savez(f, **{k.name: np.asarray(getattr(ref, k.name)) for k in dataclasses.fields(ref) if k.name != "name"})
+    ref.save(f)
     rows = EA.tracker_table(tmp_path / "out", [f], [f], rollouts=1, workers=1)
     by = {r["variant"]: r for r in rows}
     assert set(by) == {"PD playback", *EA.TRACKER_VARIANTS}
@@ -44,7 +42,7 @@ def test_a_cached_score_of_another_policy_is_computed_again(tmp_path, capsys):
 
     ref = synthetic_reference(2.0)
     f = tmp_path / "synthetic.npz"
-    np.savez(f, **{k.name: np.asarray(getattr(ref, k.name)) for k in dataclasses.fields(ref) if k.name != "name"})
+    ref.save(f)
     EA.tracker_table(tmp_path / "out", [f], [], rollouts=1, workers=1)
     cache = tmp_path / "out" / "cache" / "tracker_r1" / "SP-original_real.json"
     r = json.loads(cache.read_text())

@@ -8,17 +8,20 @@ import pytest
 import torch
 
 from g1_robot import NUM_JOINTS
-from training.tracker.env import REWARD_TERMS, EnvConfig, TrackingEnv
+from training.tracker.env import EnvConfig, TrackingEnv
+from training.tracker.rewards import RewardWeights
 from training.tracker.synthetic import synthetic_reference
 from training.tracker.train import train
 from tracker_node.policy import (
-    ContractError, PolicyConfig, ProprioHistory, TrackerPolicy, assemble, gravity_in_base, load_policy, save_policy,
+    ContractError, PolicyConfig, ProprioHistory, TrackerPolicy, assemble, load_policy, save_policy,
 )
-from tracker_node.reference import PREVIEW_FEATURES, ReferenceArrays, ReferenceBank
+from g1_robot.reference import G1Reference
+from styleg1_common.geometry import gravity_in_base_wxyz as gravity_in_base
+from tracker_node.reference import PREVIEW_FEATURES, ReferenceBank
 
 
 @pytest.fixture(scope="module")
-def ref() -> ReferenceArrays:
+def ref() -> G1Reference:
     return synthetic_reference(3.0)
 
 
@@ -38,15 +41,14 @@ def test_reference_interpolation_and_preview(ref):
 
 
 def test_bad_references_are_refused(ref):
-    d = {k: getattr(ref, k) for k in ("fps", "root_position", "root_orientation", "joint_positions", "joint_velocities",
-                                      "root_linear_velocity_b", "root_angular_velocity_b", "foot_contacts",
-                                      "end_effector_positions")}
-    bad = dict(d, joint_positions=d["joint_positions"].copy())
-    bad["joint_positions"][3, 4] = np.nan
+    from dataclasses import replace
+
+    q = ref.joint_positions.copy()
+    q[3, 4] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        ReferenceArrays.from_object(bad)
+        replace(ref, joint_positions=q).checked()
     with pytest.raises(ValueError, match="frames"):
-        ReferenceArrays.from_object(dict(d, root_position=d["root_position"][:5]))
+        replace(ref, root_position=ref.root_position[:5]).checked()
     with pytest.raises(ValueError, match="share one frame rate"):
         ReferenceBank([ref, synthetic_reference(1.0, fps=20.0)])
 
@@ -83,8 +85,32 @@ def test_policy_layout_and_contract(tmp_path, ref):
         load_policy(tmp_path / "gains.pt")
 
 
+def test_each_reward_term_pays_one_for_perfect_tracking_and_less_for_its_own_error():
+    from dataclasses import replace
+
+    from training.tracker.rewards import ERRORS, TrackingSample, reward
+
+    n, z = 4, lambda *s: np.zeros((4, *s))  # noqa: E731
+    perfect = TrackingSample(q=z(29), q_ref=z(29), dq=z(29), dq_ref=z(29), root_z=z(), root_z_ref=z(),
+                             roll_pitch=z(2), roll_pitch_ref=z(2), nu=z(4), nu_ref=z(4), ee_rel=z(4, 3),
+                             ee_ref_rel=z(4, 3), foot_v=z(2, 2), stance=np.ones((n, 2), bool), limit_excess=z(29),
+                             action=z(29), prev_action=z(29))
+    alive = np.zeros(n, bool)
+    total, terms = reward(perfect, alive)
+    assert np.allclose(total, 1.0) and all(v == 1.0 for v in terms.values())
+    off = {"joint_pos": dict(q=z(29) + 0.1), "joint_vel": dict(dq=z(29) + 1.0), "root_pose": dict(root_z=z() + 0.05),
+           "root_vel": dict(nu=z(4) + 0.3), "end_effector": dict(ee_rel=z(4, 3) + 0.05),
+           "slip": dict(foot_v=z(2, 2) + 0.1), "joint_limit": dict(limit_excess=z(29) + 0.05),
+           "action_rate": dict(action=z(29) + 0.5)}
+    assert set(off) == set(ERRORS)
+    for name, change in off.items():
+        _, t = reward(replace(perfect, **change), alive)
+        assert t[name] < 1.0 and all(v == 1.0 for k, v in t.items() if k != name), (name, t)
+    assert reward(perfect, np.ones(n, bool))[1]["alive"] == 0.0
+
+
 def test_env_rewards_follow_the_paper_table(ref):
-    assert abs(sum(w for w, _ in REWARD_TERMS.values()) - 1.0) < 1e-9
+    assert abs(sum(t.weight for _, t in RewardWeights().items()) - 1.0) < 1e-9
     env = TrackingEnv(ReferenceBank([ref]), EnvConfig(num_envs=8, randomize=False, push_velocity=0.0))
     obs, rew, done, trunc, info = env.step(np.zeros((8, NUM_JOINTS)))
     assert obs.shape == (8, env.pcfg.obs_dim) and np.isfinite(obs).all()
@@ -109,7 +135,7 @@ def test_training_runs_resumes_and_writes_curves(tmp_path, ref):
     assert (out / "curves.png").is_file()
     policy, contract = load_policy(out / "policy.pt")
     assert contract.extra["iteration"] == 3
-    assert json.loads((out / "config.json").read_text())["references"] == [ref.name]
+    assert json.loads((out / "config.json").read_text())["references"] == [ref.reference_id]
 
 
 def test_warm_start_copies_the_weights_and_counts_from_zero(tmp_path, ref):
@@ -217,9 +243,9 @@ def test_env_randomises_as_the_bridge_does(ref):
     assert env.cfg.ranges == R
     # latency 0-20 ms in whole 5 ms substeps, i.e. 0..4, and not all the same
     assert env.latency_steps.min() >= 0 and env.latency_steps.max() <= 4 and len(set(env.latency_steps)) >= 3
-    jf = env.dr_jfric[:, env.dadr]
+    jf = env.sim.dr_jfric[:, env.dadr]
     assert (jf >= R.joint_friction[0]).all() and (jf <= R.joint_friction[1]).all() and jf.std() > 0.05
-    ratio = env.dr_inertia[:, 1:] / env.sim.model.body_inertia[None, 1:]
+    ratio = env.sim.dr_inertia[:, 1:] / env.sim.model.body_inertia[None, 1:]
     assert ratio.min() >= R.inertia_scale[0] - 1e-9 and ratio.max() <= R.inertia_scale[1] + 1e-9
     # sensing the same state twice gives different, noisy frames of the bridge's size
     a, b = env._proprio(), env._proprio()

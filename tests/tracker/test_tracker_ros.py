@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from styleg1_bringup.graph import Graph, python_module
+from styleg1_ros.params import ros_params
 from training.tracker.synthetic import synthetic_reference
 
 pytestmark = pytest.mark.ros
@@ -23,7 +24,7 @@ class ActionClient:
         from style_msgs.action import TrackReference
         from style_msgs.msg import TrackingStatus
 
-        from styleg1_bringup.interfaces import TOPICS
+        from styleg1_ros.interfaces import TOPICS
 
         self.rclpy, self.TrackReference = rclpy, TrackReference
         self.ctx = rclpy.Context()
@@ -74,13 +75,13 @@ class ActionClient:
 @pytest.fixture()
 def graph(tmp_path):
     with Graph(tmp_path / "logs") as g:
-        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
-        g.start(python_module("tracker_node", "tracker_node.node", "--controller", "pd"))
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", *ros_params(mode="lockstep")))
+        g.start(python_module("tracker_node", "tracker_node.node", *ros_params(controller="pd")))
         yield g
 
 
 def test_pd_playback_trial_over_dds_completes(graph):
-    from tracker_node.node import reference_to_msg
+    from styleg1_ros.messages import reference_to_msg
 
     ref = synthetic_reference(4.0)
     c = ActionClient()
@@ -99,7 +100,7 @@ def test_pd_playback_trial_over_dds_completes(graph):
 def test_stale_state_triggers_a_damped_hold_within_three_periods(graph):
     from style_msgs.msg import TrackingStatus
 
-    from tracker_node.node import reference_to_msg
+    from styleg1_ros.messages import reference_to_msg
 
     ref = synthetic_reference(8.0)
     c = ActionClient()
@@ -143,7 +144,7 @@ def test_stale_state_triggers_a_damped_hold_within_three_periods(graph):
 
 
 def test_bad_goals_are_refused(graph):
-    from tracker_node.node import reference_to_msg
+    from styleg1_ros.messages import reference_to_msg
 
     c = ActionClient()
     try:
@@ -170,9 +171,9 @@ def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_
     retargeted here, runs to its end without a fall."""
     import json
 
-    from retarget_node.core import load_bvh_rep103, retarget
-    from tracker_node.node import reference_to_msg
-    from tracker_node.reference import ReferenceArrays
+    from retarget_node.core import retarget
+    from retarget_node.human_input import load_bvh_rep103
+    from styleg1_ros.messages import reference_to_msg
 
     key = "dataset-2_walk_exhausted_001"
     assert json.loads(open("models/eval/split.json").read())["splits"]["test"].count(key) == 1
@@ -180,13 +181,13 @@ def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_
     joints, fps = load_bvh_rep103(bvh)
     g1 = retarget(joints, fps, reference_id=f"ref-{key}")
     assert g1.feasibility.feasible, g1.feasibility.reasons
-    ref = ReferenceArrays.from_object(g1, name=g1.reference_id)
+    ref = g1.checked()
     with Graph(tmp_path / "logs") as g:
-        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
-        g.start(python_module("tracker_node", "tracker_node.node", "--controller", "policy"))
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", *ros_params(mode="lockstep")))
+        g.start(python_module("tracker_node", "tracker_node.node", *ros_params(controller="policy")))
         c = ActionClient()
         try:
-            res = c.track(reference_to_msg(ref, list(g1.end_effector_names)), timeout=300)
+            res = c.track(reference_to_msg(ref), timeout=300)
         finally:
             c.close()
     assert res.success, res.reason
@@ -208,9 +209,9 @@ def test_offline_evaluation_runs_the_trial_as_the_deployed_path_does(tmp_path, s
     outcome, same tracking error to a tight tolerance."""
     import json
 
-    from retarget_node.core import load_bvh_rep103, retarget
-    from tracker_node.node import reference_to_msg
-    from tracker_node.reference import ReferenceArrays
+    from retarget_node.core import retarget
+    from retarget_node.human_input import load_bvh_rep103
+    from styleg1_ros.messages import reference_to_msg
     from training.tracker import evaluate as TE
 
     key = "dataset-2_walk_exhausted_001"
@@ -218,18 +219,18 @@ def test_offline_evaluation_runs_the_trial_as_the_deployed_path_does(tmp_path, s
     bvh = next((shared_data / "bandai_namco_motion" / "dataset").rglob(f"{key}.bvh"))
     joints, fps = load_bvh_rep103(bvh)
     g1 = retarget(joints[:120], fps, reference_id=f"ref-{key}")  # the first 4 s
-    ref = ReferenceArrays.from_object(g1, name=g1.reference_id)
+    ref = g1.checked()
     f = tmp_path / "ref.npz"
     g1.save(f)
     policy = "models/tracker/walk_generalist/policy.pt"
     TE._init_worker(policy)
     off = TE.rollout(str(f), 0, TE.EvalConfig(push_velocity=0.0, randomize=False))
     with Graph(tmp_path / "logs") as g:
-        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", "lockstep"))
-        g.start(python_module("tracker_node", "tracker_node.node", "--controller", "policy", "--policy", policy))
+        g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", *ros_params(mode="lockstep")))
+        g.start(python_module("tracker_node", "tracker_node.node", *ros_params(controller="policy", policy=policy)))
         c = ActionClient()
         try:
-            dds = c.track(reference_to_msg(ref, list(g1.end_effector_names)), timeout=300)
+            dds = c.track(reference_to_msg(ref), timeout=300)
         finally:
             c.close()
     print(f"\noffline: {off}\nDDS lockstep: success {dds.success} ({dds.reason}), ticks {dds.frames_tracked}, "

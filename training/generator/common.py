@@ -12,8 +12,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from style_gen_node.motion import dataset as D
-from style_gen_node.motion import features as F
+from human_motion import dataset as D
+from human_motion import features as F
 
 
 def select_device(name: str = "auto") -> torch.device:

@@ -51,8 +51,6 @@ def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frame
                    split: str = "test", dataset: str | None = None) -> list[Action]:
     """n actions cycling over the split's content clips (shuffled), each with an exemplar of another style;
     ``dataset`` restricts contents and exemplars to one data set (e.g. "dataset-2")."""
-    from style_gen_node.motion import dataset as D
-
     rng = np.random.default_rng(seed)
     clips = [c for c in index.clips(split) if index.data(c).features.shape[0] >= min_frames
              and (dataset is None or c.dataset == dataset)]
@@ -70,7 +68,6 @@ def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frame
         e = by_style[s][int(rng.integers(len(by_style[s])))]
         out.append(Action(c.key, e.key, c.content, c.style, s, int(rng.integers(2 ** 31 - 1)),
                           int(min(index.data(c).features.shape[0], max_frames))))
-    del D
     return out
 
 
@@ -92,7 +89,7 @@ def floor_aligned(joints: np.ndarray) -> np.ndarray:
     """Shift a clip vertically so its lowest foot joint touches y = 0: the paper's contact rule uses an
     absolute 5 cm height, and a generated motion floating 6 cm up would otherwise have no contact frame
     at all (FSF 0 by construction). Real and generated clips get the same treatment."""
-    from style_gen_node.motion.metrics import FEET
+    from human_motion.metrics import FEET
 
     j = np.asarray(joints, dtype=np.float64).copy()
     j[..., 1] -= j[:, list(FEET), 1].min()
@@ -101,7 +98,7 @@ def floor_aligned(joints: np.ndarray) -> np.ndarray:
 
 def per_action_kinematics(joints: list[np.ndarray], fps: float = 20.0) -> dict[str, np.ndarray]:
     """FSF / A_pos / J_pos of each clip (floor-aligned), for paired comparisons on the same actions."""
-    from style_gen_node.motion import metrics as M
+    from human_motion import metrics as M
 
     al = [floor_aligned(j) for j in joints]
     fsf = [M.foot_sliding_factor(j, fps, "y") for j in al]
@@ -131,7 +128,7 @@ def paired(cache: Path, a: str, b: str, n: int) -> dict | None:
 
 
 def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
-    from style_gen_node.motion import metrics as M
+    from human_motion import metrics as M
 
     al = [floor_aligned(j) for j in joints]
     contact = [M.contact_frames(j[:, list(M.FEET)], "y").mean() for j in al]
@@ -142,7 +139,7 @@ def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
 
 
 def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Action], real_emb: np.ndarray) -> dict:
-    from style_gen_node.motion import eval_nets as E
+    from human_motion import eval_nets as E
 
     styles, contents = list(ck["styles"]), list(ck["contents"])
     sc = E.generation_scores(net, feats, [styles.index(a.target_style) for a in actions],
@@ -152,24 +149,10 @@ def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Act
             "SRA_content_style": sc["SRA_content_style"]}
 
 
-def to_g1_reference(joints: np.ndarray, name: str):
-    """Generated joints (T, 22, 3, generator frame, 20 fps) -> the node's G1 reference, or None when the
-    retargeter or its feasibility check rejects the motion."""
-    from retarget_node.core import RetargetError, retarget
-    from style_gen_node.motion.bvh import generator_to_rep103
-
-    try:
-        ref = retarget(generator_to_rep103(np.asarray(joints, dtype=np.float64)), 20.0, reference_id=name)
-    except RetargetError:
-        return None
-    if ref.feasibility is not None and not ref.feasibility.feasible:
-        return None
-    return ref
-
-
 def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | None, rollouts: int, workdir: Path,
              workers: int = 2) -> dict:
     """Retarget the walking-type motions and run the offline tracker evaluation on them."""
+    from retarget_node.core import retarget_generated
     from training.tracker.evaluate import evaluate
 
     workdir.mkdir(parents=True, exist_ok=True)
@@ -179,7 +162,7 @@ def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | Non
             continue
         f = workdir / f"{i:04d}.npz"
         if not f.is_file():
-            ref = to_g1_reference(j, f"gen-{i:04d}")
+            ref = retarget_generated(j, f"gen-{i:04d}")
             if ref is None:
                 infeasible += 1
                 continue
@@ -290,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     import torch
 
-    from style_gen_node.motion import eval_nets as E
+    from human_motion import eval_nets as E
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C
@@ -312,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     # references: the real content clips themselves (what the style transfer starts from)
     ref_row = {"name": "real_content", "guidance": float("nan"), "actions": len(actions)}
     feats = [index.data(x.content).features[:x.frames] for x in actions]
-    from style_gen_node.motion import features as F
+    from human_motion import features as F
 
     ref_row.update(recognition_scores(net, ck, feats, actions, real_emb))
     ref_row.update(kinematic_scores([F.joints_from_features(f) for f in feats]))

@@ -30,7 +30,7 @@ def dataset2_actions(index, n: int, seed: int = 0, split: str = "val"):
 def main(argv=None) -> int:
     import torch
 
-    from style_gen_node.motion import eval_nets as E
+    from human_motion import eval_nets as E
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C

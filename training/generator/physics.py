@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from style_gen_node.motion.skeleton import FOOT_LEFT, FOOT_RIGHT
+from human_motion.skeleton import FOOT_LEFT, FOOT_RIGHT
 
 FOOT_JOINTS: tuple[int, ...] = (FOOT_LEFT[0], FOOT_LEFT[1], FOOT_RIGHT[0], FOOT_RIGHT[1])  # ankles and feet
 DELTA_V = 0.002  # m/frame: stance when the reference foot moves less than this

@@ -27,8 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     import imageio.v3 as iio
     import torch
 
-    from style_gen_node.motion import features as F
-    from style_gen_node.motion.render import render_animation, render_frames
+    from human_motion import features as F
+    from human_motion.render import render_animation, render_frames
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C

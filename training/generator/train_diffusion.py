@@ -33,8 +33,8 @@ from style_gen_node.models.common import checkpoint_payload, count_parameters
 from style_gen_node.models.denoiser import Denoiser
 from style_gen_node.models.style_encoder import StyleEncoder
 from style_gen_node.models.vae import MotionVAE
-from style_gen_node.motion import dataset as D
-from style_gen_node.motion import features as F
+from training import datasets as TD
+from human_motion import features as F
 from style_gen_node.pipeline import STYLE_FILE, VAE_FILE, load_checkpoint, remove_root
 
 from . import common as C
@@ -204,9 +204,9 @@ def main(argv=None) -> int:
     fz, vck, sck = load_frozen(a.out, device)
     index = C.load_index(a.data, a.seed, a.cache)
     W = fz.vae.cfg.max_frames
-    train_ds = D.StyleTransferDataset(index, "train", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
+    train_ds = TD.StyleTransferDataset(index, "train", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
                                       target="same", seed=a.seed, pair_prob=a.pair_prob)
-    val_ds = D.StyleTransferDataset(index, "val", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
+    val_ds = TD.StyleTransferDataset(index, "val", window=W, exemplar_len=fz.enc.cfg.window, stats=fz.stats,
                                     target="same", exemplar_split="val", random_crop=False, seed=a.seed)
     cfg = denoiser_config(a.size, fz.vae.cfg, fz.enc.cfg.embed_dim, variant)
     den = Denoiser(cfg).to(device)

@@ -24,7 +24,8 @@ import torch.nn.functional as Fn
 
 from style_gen_node.models.common import checkpoint_payload, count_parameters
 from style_gen_node.models.style_encoder import StyleEncoder, supcon_loss
-from style_gen_node.motion import dataset as D
+from human_motion import labels as L
+from training import datasets as TD
 from style_gen_node.pipeline import STYLE_FILE
 
 from . import common as C
@@ -97,13 +98,13 @@ def main(argv=None) -> int:
     t_start = time.time()
     index = C.load_index(a.data, a.seed, a.cache)
     stats = index.feature_stats("train")
-    cfg = replace(SIZES[a.size]["style_encoder"], num_styles=len(D.STYLES))
+    cfg = replace(SIZES[a.size]["style_encoder"], num_styles=len(L.STYLES))
     mean = torch.as_tensor(stats.mean, dtype=torch.float32)
     std = torch.as_tensor(stats.std, dtype=torch.float32)
-    train_ds = D.MotionWindowDataset(index, "train", window=cfg.window, train=True, samples_per_epoch=a.batch * 100,
+    train_ds = TD.MotionWindowDataset(index, "train", window=cfg.window, train=True, samples_per_epoch=a.batch * 100,
                                      seed=a.seed)
-    probe_ds = D.MotionWindowDataset(index, "train", window=cfg.window, train=False, seed=a.seed)
-    val_ds = D.MotionWindowDataset(index, "val", window=cfg.window, train=False, seed=a.seed)
+    probe_ds = TD.MotionWindowDataset(index, "train", window=cfg.window, train=False, seed=a.seed)
+    val_ds = TD.MotionWindowDataset(index, "val", window=cfg.window, train=False, seed=a.seed)
     enc = StyleEncoder(cfg).to(device)
     opt = torch.optim.AdamW(enc.parameters(), lr=a.lr, weight_decay=1e-4)
     state = a.state_dir / "last.pt"
@@ -140,7 +141,7 @@ def main(argv=None) -> int:
     vals = evaluate(enc, probe_ds, val_ds, mean, std, device)
     meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
             "train_wall_s": wall0 + time.time() - t0, "split_sha1": index.record()["sha1"],
-            "params": count_parameters(enc), "styles": list(D.STYLES), **vals}
+            "params": count_parameters(enc), "styles": list(L.STYLES), **vals}
     payload = checkpoint_payload("style_encoder", enc.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta)
     C.atomic_save(payload, a.out / STYLE_FILE)
     print(f"[style] wrote {a.out / STYLE_FILE}: {vals} ({time.time() - t_start:.0f} s)", flush=True)

@@ -21,7 +21,7 @@ import torch
 
 from style_gen_node.models.common import checkpoint_payload, count_parameters
 from style_gen_node.models.vae import MotionVAE, kl_divergence
-from style_gen_node.motion import features as F
+from human_motion import features as F
 from style_gen_node.pipeline import VAE_FILE
 
 from . import common as C
@@ -86,7 +86,7 @@ def vae_loss(vae: MotionVAE, x: torch.Tensor, mask: torch.Tensor, mean: torch.Te
 @torch.no_grad()
 def evaluate(vae: MotionVAE, sampler: C.WindowSampler, mean, std, device, batches: int = 4, batch: int = 32) -> dict:
     vae.eval()
-    from style_gen_node.motion import metrics as M
+    from human_motion import metrics as M
 
     errs, feats, contact = [], [], []
     for i in range(batches):

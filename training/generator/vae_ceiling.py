@@ -28,8 +28,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
-    from style_gen_node.motion import eval_nets as E
-    from style_gen_node.motion import features as F
+    from human_motion import eval_nets as E
+    from human_motion import features as F
     from style_gen_node.pipeline import load_checkpoint, vae_from_checkpoint
 
     from . import common as C

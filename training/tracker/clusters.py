@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from g1_robot import JOINT_NAMES
-from tracker_node.reference import ReferenceArrays, quat_xyzw_to_rpy
+from g1_robot.reference import G1Reference
+from styleg1_common.geometry import yaw_from_xyzw
 
 CLUSTERS = ("straight", "turning", "circle", "upper_body")
 _ARM = np.array([i for i, n in enumerate(JOINT_NAMES) if any(k in n for k in ("shoulder", "elbow", "wrist"))])
@@ -30,8 +31,8 @@ class ClusterRules:
     min_travel_speed: float = 0.15   # m/s mean root speed below which a clip is "in place"
 
 
-def cluster_features(ref: ReferenceArrays, rules: ClusterRules = ClusterRules()) -> dict[str, float]:
-    yaw = np.unwrap(quat_xyzw_to_rpy(ref.root_orientation)[:, 2])
+def cluster_features(ref: G1Reference, rules: ClusterRules = ClusterRules()) -> dict[str, float]:
+    yaw = np.unwrap(yaw_from_xyzw(ref.root_orientation))
     total_turn = float(np.degrees(abs(yaw[-1] - yaw[0])))
     w = max(1, int(rules.window_s * ref.fps))
     window_turn = float(np.degrees(np.max(np.abs(yaw[w:] - yaw[:-w])))) if ref.num_frames > w else total_turn
@@ -43,7 +44,7 @@ def cluster_features(ref: ReferenceArrays, rules: ClusterRules = ClusterRules())
             "mean_speed_m_s": speed}
 
 
-def assign_cluster(ref: ReferenceArrays, rules: ClusterRules = ClusterRules()) -> str:
+def assign_cluster(ref: G1Reference, rules: ClusterRules = ClusterRules()) -> str:
     f = cluster_features(ref, rules)
     if f["arm_energy_share"] > rules.arm_energy_share or f["mean_speed_m_s"] < rules.min_travel_speed:
         return "upper_body"
@@ -54,8 +55,8 @@ def assign_cluster(ref: ReferenceArrays, rules: ClusterRules = ClusterRules()) -
     return "straight"
 
 
-def cluster_table(refs: list[ReferenceArrays], rules: ClusterRules = ClusterRules()) -> dict[str, list[str]]:
+def cluster_table(refs: list[G1Reference], rules: ClusterRules = ClusterRules()) -> dict[str, list[str]]:
     out: dict[str, list[str]] = {c: [] for c in CLUSTERS}
     for r in refs:
-        out[assign_cluster(r, rules)].append(r.name)
+        out[assign_cluster(r, rules)].append(r.reference_id)
     return out

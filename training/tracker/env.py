@@ -2,7 +2,7 @@
 
 Same model builder, PD law, gains, torque limits and armature as the bridge; physics at 200 Hz with 4
 substeps per 50 Hz policy step and box feet for speed (evaluation re-checks at 1 kHz with capsule feet).
-Rewards are the paper's appendix table (weights and scales as given); starts on random reference frames
+Rewards are the paper's appendix table (weights and scales as given, `rewards.py`); starts on random reference frames
 with failure-weighted sampling over 1 s bins; terminations on root-height and end-effector height error
 and tilt mismatch; velocity pushes and seeded per-environment randomisation drawn from the bridge's own
 `RandomizationRanges`: foot friction, mass, inertia, motor strength, joint friction, command latency and
@@ -17,25 +17,14 @@ import mujoco
 import numpy as np
 
 from g1_robot import END_EFFECTOR_BODIES, FOOT_BODIES, HAND_BODIES, NUM_JOINTS, robot_table
+from g1_robot.model import ModelConfig
 from g1_sim_bridge.batch import BatchConfig, G1Batch
-from g1_sim_bridge.model import ModelConfig
 from g1_sim_bridge.randomization import RandomizationRanges
-from tracker_node.policy import PolicyConfig, ProprioHistory, assemble, proprio_frame
+from styleg1_common.geometry import (gravity_in_base_wxyz, quat_mul, quat_to_matrix_wxyz, random_small_rotation,
+                                     rpy_from_wxyz, xyzw_to_wxyz, yaw_frame_wxyz)
+from tracker_node.policy import PolicyConfig, ProprioHistory, action_to_target, assemble, proprio_frame
 from tracker_node.reference import ReferenceBank
-
-# (weight, scale) per reward term: paper appendix, table "Tracking reward terms".
-REWARD_TERMS: dict[str, tuple[float, float]] = {
-    "joint_pos": (0.30, 2.0),
-    "joint_vel": (0.08, 0.10),
-    "root_pose": (0.16, 4.0),
-    "root_vel": (0.10, 1.0),
-    "end_effector": (0.16, 8.0),
-    "slip": (0.06, 25.0),
-    "joint_limit": (0.05, 10.0),
-    "action_rate": (0.06, 0.05),
-    "alive": (0.03, 0.0),
-}
-
+from training.tracker.rewards import RewardWeights, TrackingSample, reward
 
 @dataclass(frozen=True)
 class EnvConfig:
@@ -54,60 +43,8 @@ class EnvConfig:
     ranges: RandomizationRanges = RandomizationRanges()  # the bridge's table: friction, mass, latency, noise...
     bin_s: float = 1.0                  # failure-weighted start sampling bins
     seed: int = 0
+    rewards: RewardWeights = RewardWeights()  # weights and scales of the reward terms (rewards.py)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N,4) w,x,y,z Hamilton product a*b."""
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
-
-
-def _small_rotation(rng: np.random.Generator, n: int, std: float) -> np.ndarray:
-    """(N,4) rotations about a random axis by N(0, std) rad, as the bridge's orientation noise."""
-    axis = rng.normal(size=(n, 3))
-    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-    half = 0.5 * rng.normal(0.0, std, n)
-    return np.concatenate([np.cos(half)[:, None], np.sin(half)[:, None] * axis], -1)
-
-
-def _quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
-    return q[..., [3, 0, 1, 2]]
-
-
-def _rot_wxyz(q: np.ndarray) -> np.ndarray:
-    """(N,4) w,x,y,z -> (N,3,3) rotation matrices."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    r = np.empty((q.shape[0], 3, 3))
-    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    r[:, 0, 1] = 2 * (x * y - z * w)
-    r[:, 0, 2] = 2 * (x * z + y * w)
-    r[:, 1, 0] = 2 * (x * y + z * w)
-    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    r[:, 1, 2] = 2 * (y * z - x * w)
-    r[:, 2, 0] = 2 * (x * z - y * w)
-    r[:, 2, 1] = 2 * (y * z + x * w)
-    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
-
-
-def _yaw_frame(q_wxyz: np.ndarray) -> np.ndarray:
-    """(N,3,3) rotation about z by the heading of q."""
-    w, x, y, z = q_wxyz[:, 0], q_wxyz[:, 1], q_wxyz[:, 2], q_wxyz[:, 3]
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    c, s = np.cos(yaw), np.sin(yaw)
-    r = np.zeros((q_wxyz.shape[0], 3, 3))
-    r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1], r[:, 2, 2] = c, -s, s, c, 1.0
-    return r
-
-
-def _roll_pitch(q_wxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = q_wxyz[:, 0], q_wxyz[:, 1], q_wxyz[:, 2], q_wxyz[:, 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
-    return np.stack([roll, pitch], -1)
 
 
 class TrackingEnv:
@@ -138,52 +75,14 @@ class TrackingEnv:
         self.episode_return = np.zeros(self.n)
         self.episode_len = np.zeros(self.n, dtype=np.int64)
         self.latency_steps = np.zeros(self.n, dtype=np.int64)
-        self._dr_setup()
+        if cfg.randomize:
+            self.sim.enable_randomization()
         self.reset(np.arange(self.n))
 
     # ------------------------------------------------------------------ randomisation
-    def _dr_setup(self) -> None:
-        if not self.cfg.randomize:
-            return
-        b, m = self.sim.batch, self.sim.model
-        self.dr_friction = b.expand("geom_friction")
-        self.dr_mass = b.expand("body_mass")
-        self.dr_gain = b.expand("actuator_gainprm")
-        self.dr_bias = b.expand("actuator_biasprm")
-        self.dr_force = b.expand("actuator_forcerange")
-        self.dr_inertia = b.expand("body_inertia")
-        self.dr_jfric = b.expand("dof_frictionloss")
-        self._nominal = (m.geom_friction.copy(), m.body_mass.copy(), m.actuator_gainprm.copy(),
-                         m.actuator_biasprm.copy(), m.actuator_forcerange.copy())
-        self._nominal_inertia, self._nominal_jfric = m.body_inertia.copy(), m.dof_frictionloss.copy()
-        self.foot_geoms = np.concatenate(self.sim.idx.foot_geoms)
-
     def _randomize(self, ids: np.ndarray) -> None:
-        if not self.cfg.randomize:
-            return
-        fr, ms, g, bi, fo = self._nominal
-        k = len(ids)
-        r, R = self.rng, self.cfg.ranges
-        self.dr_friction[ids] = fr
-        self.dr_friction[np.ix_(ids, self.foot_geoms, [0])] = r.uniform(*R.foot_friction, (k, 1, 1))
-        # as `apply_model_params`: the world body keeps its nominal values
-        mass_s = r.uniform(*R.mass_scale, (k, ms.shape[0]))
-        inertia_s = r.uniform(*R.inertia_scale, (k, ms.shape[0]))
-        mass_s[:, 0] = inertia_s[:, 0] = 1.0
-        self.dr_mass[ids] = ms * mass_s
-        self.dr_inertia[ids] = self._nominal_inertia * inertia_s[..., None]
-        self.dr_jfric[ids] = self._nominal_jfric
-        self.dr_jfric[np.ix_(ids, self.dadr)] = r.uniform(*R.joint_friction, (k, NUM_JOINTS))
-        # the bridge rounds its latency to whole 1 ms steps; here to whole physics substeps
-        self.latency_steps[ids] = np.rint(r.uniform(*R.latency_s, k) / self.cfg.physics_dt).astype(np.int64)
-        s = r.uniform(*R.motor_strength, (k, NUM_JOINTS))
-        a = self.sim.idx.actuator_ids
-        self.dr_gain[ids] = g
-        self.dr_bias[ids] = bi
-        self.dr_force[ids] = fo
-        self.dr_gain[np.ix_(ids, a, [0])] = g[a, 0][None, :, None] * s[..., None]
-        self.dr_bias[np.ix_(ids, a, [1, 2])] = bi[a][:, [1, 2]][None] * s[..., None]
-        self.dr_force[np.ix_(ids, a, [0, 1])] = fo[a][None] * s[..., None]
+        if self.cfg.randomize:
+            self.latency_steps[ids] = self.sim.randomize(ids, self.rng, self.cfg.ranges)
 
     # ------------------------------------------------------------------ resets
     def _sample_starts(self, ids: np.ndarray) -> None:
@@ -203,11 +102,11 @@ class TrackingEnv:
         self.sim.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         ri, t = self.ref_idx[ids], self.t[ids]
         pos = self.bank.sample("root_pos", ri, t)
-        quat = _quat_xyzw_to_wxyz(self.bank.sample("root_quat", ri, t))
+        quat = xyzw_to_wxyz(self.bank.sample("root_quat", ri, t))
         quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
         q = self.bank.sample("q", ri, t) + self.rng.normal(0, self.cfg.start_noise_joint, (len(ids), NUM_JOINTS))
         q = self.table.clamp(q)
-        rot = _rot_wxyz(quat)
+        rot = quat_to_matrix_wxyz(quat)
         qpos = np.zeros((len(ids), self.sim.model.nq))
         qvel = np.zeros((len(ids), self.sim.model.nv))
         qpos[:, 0:3], qpos[:, 3:7], qpos[:, self.qadr] = pos, quat, q
@@ -237,7 +136,7 @@ class TrackingEnv:
             dq = dq + r.normal(0.0, R.joint_vel_noise, dq.shape)
             gyro = gyro + r.normal(0.0, R.gyro_noise, gyro.shape)
             if R.orientation_noise > 0:
-                quat = _quat_mul(quat, _small_rotation(r, n, R.orientation_noise))
+                quat = quat_mul(quat, random_small_rotation(r, n, R.orientation_noise))
         return proprio_frame(quat, gyro, q, dq, self.prev_action[ids], self.table.default_pose).astype(np.float32)
 
     def observe(self) -> np.ndarray:
@@ -249,7 +148,7 @@ class TrackingEnv:
         cfg, dt = self.cfg, self.pcfg.control_dt
         action = np.clip(action, -10.0, 10.0)
         q_ref_next = self.bank.sample("q", self.ref_idx, self.t + dt)
-        target = self.table.clamp(q_ref_next + self.pcfg.action_scale * action)
+        target = action_to_target(q_ref_next, action, self.pcfg)
         self.sim.step(target, self.latency_steps if cfg.randomize else None)
         self.t += dt
         self.episode_len += 1
@@ -288,19 +187,19 @@ class TrackingEnv:
         qp, qv = self.sim.qpos, self.sim.qvel
         q, dq = qp[:, self.qadr], qv[:, self.dadr]
         quat = qp[:, 3:7]
-        rot = _rot_wxyz(quat)
+        rot = quat_to_matrix_wxyz(quat)
         q_ref, dq_ref = self.bank.sample("q", ri, t), self.bank.sample("dq", ri, t)
         pos_ref = self.bank.sample("root_pos", ri, t)
-        quat_ref = _quat_xyzw_to_wxyz(self.bank.sample("root_quat", ri, t))
+        quat_ref = xyzw_to_wxyz(self.bank.sample("root_quat", ri, t))
         quat_ref /= np.linalg.norm(quat_ref, axis=-1, keepdims=True)
-        rp, rp_ref = _roll_pitch(quat), _roll_pitch(quat_ref)
+        rp, rp_ref = rpy_from_wxyz(quat)[:, :2], rpy_from_wxyz(quat_ref)[:, :2]
         v_b = np.einsum("nji,nj->ni", rot, qv[:, 0:3])
         nu = np.concatenate([v_b, qv[:, 5:6]], -1)
         nu_ref = np.concatenate([self.bank.sample("v_b", ri, t), self.bank.sample("w_b", ri, t)[:, 2:3]], -1)
         # end effectors relative to the root, in the heading frame, so global drift is not penalised twice
         ee = self.xpos[:, self.ee_ids]
         ee_ref = self.bank.sample("ee", ri, t)[:, :4]
-        yaw, yaw_ref = _yaw_frame(quat), _yaw_frame(quat_ref)
+        yaw, yaw_ref = yaw_frame_wxyz(quat), yaw_frame_wxyz(quat_ref)
         ee_rel = np.einsum("nji,nkj->nki", yaw, ee - qp[:, None, 0:3])
         ee_ref_rel = np.einsum("nji,nkj->nki", yaw_ref, ee_ref - pos_ref[:, None])
         foot_xy = self.xpos[:, self.foot_ids, :2]
@@ -309,27 +208,15 @@ class TrackingEnv:
         stance = self.bank.sample("contacts", ri, t) > 0.5
         lim = np.maximum(q - self.table.upper, 0) + np.maximum(self.table.lower - q, 0)
 
-        e = {
-            "joint_pos": np.sum((q - q_ref) ** 2, -1),
-            "joint_vel": np.sum((dq - dq_ref) ** 2, -1),
-            "root_pose": (qp[:, 2] - pos_ref[:, 2]) ** 2 + np.sum((rp - rp_ref) ** 2, -1),
-            "root_vel": np.sum((nu - nu_ref) ** 2, -1),
-            "end_effector": np.mean(np.sum((ee_rel - ee_ref_rel) ** 2, -1), -1),
-            "slip": np.mean(stance * np.sum(foot_v**2, -1), -1),
-            "joint_limit": np.sum(lim**2, -1),
-            "action_rate": np.sum((action - self.prev_action) ** 2, -1),
-        }
-        g = np.stack([-rot[:, 2, 0], -rot[:, 2, 1], -rot[:, 2, 2]], -1)
-        g_ref = np.stack([-_rot_wxyz(quat_ref)[:, 2, 0], -_rot_wxyz(quat_ref)[:, 2, 1], -_rot_wxyz(quat_ref)[:, 2, 2]], -1)
+        sample = TrackingSample(
+            q=q, q_ref=q_ref, dq=dq, dq_ref=dq_ref, root_z=qp[:, 2], root_z_ref=pos_ref[:, 2], roll_pitch=rp,
+            roll_pitch_ref=rp_ref, nu=nu, nu_ref=nu_ref, ee_rel=ee_rel, ee_ref_rel=ee_ref_rel, foot_v=foot_v,
+            stance=stance, limit_excess=lim, action=action, prev_action=self.prev_action)
+        g, g_ref = gravity_in_base_wxyz(quat), gravity_in_base_wxyz(quat_ref)
         ee_world_dz = np.abs(ee[:, :, 2] - ee_ref[:, :, 2]).max(-1)
         terminated = (np.abs(qp[:, 2] - pos_ref[:, 2]) > self.cfg.root_height_error) | \
                      (ee_world_dz > self.cfg.ee_height_error) | \
                      (np.linalg.norm(g - g_ref, axis=-1) > self.cfg.tilt_error) | \
                      ~np.isfinite(qp).all(-1)
-        rew = np.zeros(self.n)
-        terms = {}
-        for k, (w, s) in REWARD_TERMS.items():
-            r = (~terminated).astype(float) if k == "alive" else np.exp(-s * e[k])
-            rew += w * r
-            terms[k] = float(r.mean())
+        rew, terms = reward(sample, terminated, self.cfg.rewards)
         return rew, terms, terminated

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from g1_robot import CONTROL_PERIOD_S
+
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -52,7 +54,7 @@ WITHOUT_CHOICES = ("pushes", "randomization", *_DROPS)
 
 def conditions(without: list[str] | tuple[str, ...] = (), training_physics: bool = False):
     """(EvalConfig, SimConfig, RandomizationRanges) for an evaluation with parts of the perturbation removed."""
-    from g1_sim_bridge.model import ModelConfig
+    from g1_robot.model import ModelConfig
     from g1_sim_bridge.randomization import RandomizationRanges
     from g1_sim_bridge.sim import SimConfig
 
@@ -106,29 +108,19 @@ def controller_for(ref):
 
 def reset_like_the_bridge(sim, ref, frame: int) -> None:
     """The reset the deployed path does (tracker_node asks /g1/reset for MODE_REFERENCE_FRAME, placed on the
-    ground): the bridge's own conversion of the reference frame, root velocities included, so offline and
-    deployed trials start from the same state (tests/tracker/test_tracker_ros.py checks they run alike)."""
-    from types import SimpleNamespace
-
-    from g1_robot import JOINT_NAMES
-    from g1_sim_bridge.ros_convert import reference_frame_pose
-
-    msg = SimpleNamespace(num_frames=ref.num_frames, joint_names=list(JOINT_NAMES),
-                          root_position=ref.root_position.ravel(), root_orientation=ref.root_orientation.ravel(),
-                          joint_positions=ref.joint_positions.ravel(), joint_velocities=ref.joint_velocities.ravel(),
-                          root_linear_velocity_b=ref.root_linear_velocity_b.ravel(),
-                          root_angular_velocity_b=ref.root_angular_velocity_b.ravel())
-    pose = reference_frame_pose(msg, frame)
+    ground): the same frame pose as the bridge's (``G1Reference.frame_pose``), root velocities included, so
+    offline and deployed trials start from the same state (tests/tracker/test_tracker_ros.py checks they run
+    alike)."""
+    pose = ref.frame_pose(frame)
     sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
-              root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, joint_names=pose.joint_names,
-              place_on_ground=True)
+              root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, place_on_ground=True)
 
 
 def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
-    from tracker_node.reference import ReferenceArrays
+    from g1_robot.reference import G1Reference
 
     sim = _WORKER["sim"]
-    ref = ReferenceArrays.load(Path(ref_path))
+    ref = G1Reference.load(Path(ref_path))
     ctl = controller_for(ref)
     rng = np.random.default_rng(seed)
     if cfg.randomize:
@@ -138,7 +130,7 @@ def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
     reset_like_the_bridge(sim, ref, 0)
     ctl.start(ref, sim.sim_time)
     next_push = rng.uniform(*cfg.push_interval_s)
-    steps = int(np.ceil(ref.duration / 0.02)) + 2
+    steps = int(np.ceil(ref.duration / CONTROL_PERIOD_S)) + 2
     res = None
     ticks = 0
     for _ in range(steps):
@@ -154,9 +146,9 @@ def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
             sim.push_velocity([cfg.push_velocity * rng.uniform(0.5, 1.0) * np.cos(a),
                                cfg.push_velocity * rng.uniform(0.5, 1.0) * np.sin(a), 0.0])
             next_push = sim.sim_time + rng.uniform(*cfg.push_interval_s)
-        sim.advance(0.02)
+        sim.advance(CONTROL_PERIOD_S)
     assert res is not None
-    return {"reference": ref.name, "seed": seed, "success": bool(res.done and res.success),
+    return {"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
             "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
             "progress": res.progress, "ticks": ticks}
 
@@ -232,9 +224,9 @@ def main(argv: list[str] | None = None) -> int:
         files = [f for f in files if f.stem in allowed]
     if args.contents:
         files = [f for f in files if clip_content(f.stem) in args.contents]
-    from tracker_node.reference import ReferenceArrays
+    from g1_robot.reference import G1Reference
 
-    files = [f for f in files if ReferenceArrays.feasible(f)[0]]
+    files = [f for f in files if G1Reference.stored_feasibility(f)[0]]
     if args.max_refs:
         files = files[:args.max_refs]
     if not files:

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from style_gen_node.pipeline import GeneratorBundle
     from training.generator import common as C
-    from training.generator.evaluate import to_g1_reference
+    from retarget_node.core import retarget_generated
 
     torch.set_num_threads(a.threads)
     a.out.mkdir(parents=True, exist_ok=True)
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
             emb = bundle.style_embedding(bundle.normalize(index.data(ex).features))[None]
             with torch.no_grad():
                 _, j = bundle.generate(x, emb, lam, seed, a.steps)
-            ref = to_g1_reference(j[0].numpy(), name)
+            ref = retarget_generated(j[0].numpy(), name)
             if ref is None:
                 infeasible += 1
                 continue

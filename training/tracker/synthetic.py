@@ -11,21 +11,21 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from g1_robot import END_EFFECTOR_BODIES, JOINT_NAMES
+from g1_robot import CONTROL_PERIOD_S, END_EFFECTOR_BODIES, JOINT_NAMES
 from g1_sim_bridge.sim import G1Sim
-from tracker_node.reference import ReferenceArrays
+from g1_robot.reference import G1Reference
 
 
-def synthetic_reference(seconds: float = 4.0, fps: float = 30.0, amplitude: float = 0.3) -> ReferenceArrays:
+def synthetic_reference(seconds: float = 4.0, fps: float = 30.0, amplitude: float = 0.3) -> G1Reference:
     sim = G1Sim()
     t_pose = sim.table.default_pose
     j = {n: i for i, n in enumerate(JOINT_NAMES)}
     ee = [sim.model.body(b).id for b in END_EFFECTOR_BODIES]
-    n_ctrl = round(seconds / 0.02)
+    n_ctrl = round(seconds / CONTROL_PERIOD_S)
     rec = {k: [] for k in ("pos", "quat", "q", "dq", "v", "w", "ee", "contact")}
     t_rec = []
     for k in range(n_ctrl + 1):
-        t = k * 0.02
+        t = k * CONTROL_PERIOD_S
         s = np.sin(2 * np.pi * 0.5 * t)
         q = t_pose.copy()
         for side, sign in (("left", 1), ("right", -1)):
@@ -47,7 +47,7 @@ def synthetic_reference(seconds: float = 4.0, fps: float = 30.0, amplitude: floa
         rec["contact"].append(sim.ground_truth().foot_contact.astype(float))
         t_rec.append(t)
         sim.set_targets(q)
-        sim.advance(0.02)
+        sim.advance(CONTROL_PERIOD_S)
     t_rec = np.array(t_rec)
     t_out = np.arange(0.0, seconds + 1e-9, 1.0 / fps)
 
@@ -59,8 +59,8 @@ def synthetic_reference(seconds: float = 4.0, fps: float = 30.0, amplitude: floa
 
     quat = interp(rec["quat"])
     quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
-    return ReferenceArrays(fps=fps, root_position=interp(rec["pos"]), root_orientation=quat,
-                           joint_positions=interp(rec["q"]), joint_velocities=interp(rec["dq"]),
-                           root_linear_velocity_b=interp(rec["v"]), root_angular_velocity_b=interp(rec["w"]),
-                           foot_contacts=(interp(rec["contact"]) > 0.5).astype(float),
-                           end_effector_positions=interp(rec["ee"]), name="synthetic_squat_armswing")
+    return G1Reference(fps=fps, root_position=interp(rec["pos"]), root_orientation=quat,
+                       joint_positions=interp(rec["q"]), joint_velocities=interp(rec["dq"]),
+                       root_linear_velocity_b=interp(rec["v"]), root_angular_velocity_b=interp(rec["w"]),
+                       foot_contacts=(interp(rec["contact"]) > 0.5).astype(float),
+                       end_effector_positions=interp(rec["ee"]), reference_id="synthetic_squat_armswing").checked()

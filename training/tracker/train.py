@@ -24,7 +24,8 @@ import torch
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.ppo import PPO, PPOConfig
 from tracker_node.policy import PolicyConfig, TrackerPolicy, save_policy
-from tracker_node.reference import ReferenceArrays, ReferenceBank
+from g1_robot.reference import G1Reference
+from tracker_node.reference import ReferenceBank
 
 
 def clip_content(stem: str) -> str:
@@ -35,7 +36,7 @@ def clip_content(stem: str) -> str:
 
 def load_references(paths: list[Path], names: list[str] | None = None, skip_infeasible: bool = True,
                     split: str | None = None, contents: list[str] | None = None, clusters: list[str] | None = None
-                    ) -> tuple[list[ReferenceArrays], list[str]]:
+                    ) -> tuple[list[G1Reference], list[str]]:
     """References from .npz files/folders, optionally restricted to a split (`split.json:train`) and to
     content labels; infeasible ones (the retargeter's verdict) are skipped and reported."""
     files: list[Path] = []
@@ -53,11 +54,11 @@ def load_references(paths: list[Path], names: list[str] | None = None, skip_infe
             continue
         if contents and clip_content(f.stem) not in contents:
             continue
-        ok, reasons = ReferenceArrays.feasible(f)
+        ok, reasons = G1Reference.stored_feasibility(f)
         if skip_infeasible and not ok:
             skipped.append(f"{f.stem}: {'; '.join(reasons)}")
             continue
-        ref = ReferenceArrays.load(f)
+        ref = G1Reference.load(f)
         if clusters:
             from training.tracker.clusters import assign_cluster
 
@@ -102,7 +103,7 @@ def plot_curves(csv_path: Path, png: Path) -> None:
                                                                 "r_root_vel"])])
 
 
-def train(refs: list[ReferenceArrays], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
+def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
           log=print, reset_std: float | None = None, init: Path | None = None) -> dict:

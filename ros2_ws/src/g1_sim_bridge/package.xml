@@ -6,6 +6,8 @@
   <description>MuJoCo G1 simulator core (1 kHz PD, resets, pushes, domain randomisation) and its ROS bridge node.</description>
   <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>styleg1_ros</exec_depend>
+  <exec_depend>styleg1_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <exec_depend>g1_robot</exec_depend>

@@ -6,12 +6,12 @@
   <description>Human motion (SMPL-22) to Unitree G1 29-DoF references: Pinocchio IK under joint limits, planted feet, feasibility filter, batch cache and the ROS node.</description>
   <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>styleg1_ros</exec_depend>
+  <exec_depend>styleg1_common</exec_depend>
+  <exec_depend>human_motion</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <exec_depend>g1_robot</exec_depend>
-  <exec_depend>g1_sim_bridge</exec_depend>
-  <exec_depend>style_gen_node</exec_depend>
-  <exec_depend>styleg1_bringup</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -6,6 +6,9 @@
   <description>StyleG1 generator: motion representation (BVH, HumanML3D features, metrics), models, sampler and service node.</description>
   <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>styleg1_ros</exec_depend>
+  <exec_depend>styleg1_common</exec_depend>
+  <exec_depend>human_motion</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <export>

@@ -6,6 +6,11 @@
   <description>Launch-less process graph, rosbag2 trial recording and bag reading for StyleG1.</description>
   <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>styleg1_ros</exec_depend>
+  <exec_depend>styleg1_common</exec_depend>
+  <exec_depend>retarget_node</exec_depend>
+  <exec_depend>human_motion</exec_depend>
+  <exec_depend>g1_robot</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <export>

@@ -6,6 +6,8 @@
   <description>StyleG1 tracker: reference-preview whole-body policy (observation, network, checkpoint contract) and the 50 Hz tracking node.</description>
   <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>styleg1_ros</exec_depend>
+  <exec_depend>styleg1_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <exec_depend>g1_robot</exec_depend>

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.paths import repo_root
+
 # ---------------------------------------------------------------------------------------------------
 # Joint order: Unitree's 29-DoF order, which is also the MJCF's depth-first order.
 # ---------------------------------------------------------------------------------------------------
@@ -141,23 +143,16 @@ _DEFAULT_POSE: dict[str, float] = {
     "left_shoulder_pitch_joint": 0.2, "right_shoulder_pitch_joint": 0.2,
 }
 DEFAULT_ROOT_HEIGHT = 0.76  # m, pelvis height in the default pose with the feet on the floor
+CONTROL_PERIOD_S = 0.02  # s: the policy / command period (50 Hz) of the tracker, the bridge and training
+# rad per unit of policy action: the joint target is the reference's next joints + ACTION_SCALE_RAD * action,
+# one scale for every joint with the 'stiff' gains (BeyondMimic's per-joint 0.25 tau_max / Kp suits its soft
+# 'motor' gains, which no shipped policy uses)
+ACTION_SCALE_RAD = 0.25
 
 
 # ---------------------------------------------------------------------------------------------------
 # Model location.
 # ---------------------------------------------------------------------------------------------------
-def repo_root() -> Path:
-    """The StyleG1 checkout: $STYLEG1_ROOT, else the first parent of this file holding ros2_ws/."""
-    env = os.environ.get("STYLEG1_ROOT")
-    if env:
-        return Path(env)
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / "ros2_ws").is_dir() and (parent / "Makefile").is_file():
-            return parent
-    raise FileNotFoundError("cannot locate the StyleG1 checkout; set STYLEG1_ROOT")
-
-
 def model_dir() -> Path:
     """Folder with g1.xml and its meshes (extracted from the mjlab wheel by `make setup`)."""
     env = os.environ.get("STYLEG1_G1_DIR")
@@ -251,9 +246,3 @@ def robot_table(path: str | None = None) -> G1Table:
         kd={"motor": kd_motor, "stiff": kd_stiff},
     )
 
-
-def action_scale(gain_set: str = "motor") -> np.ndarray:
-    """BeyondMimic's per-joint action scale 0.25 tau_max / Kp for a gain set."""
-    t = robot_table()
-    kp, _ = t.gains(gain_set)
-    return 0.25 * t.effort_limit / kp

@@ -12,15 +12,16 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from g1_robot import NUM_JOINTS, robot_table
-from g1_sim_bridge.model import ModelConfig, ModelIndex, build_model
+from g1_robot import CONTROL_PERIOD_S, NUM_JOINTS, robot_table
+from g1_robot.model import ModelConfig, ModelIndex, build_model
+from g1_sim_bridge.randomization import RandomizationRanges
 
 
 @dataclass(frozen=True)
 class BatchConfig:
     nsim: int = 64
     nthread: int = 2
-    control_period: float = 0.02
+    control_period: float = CONTROL_PERIOD_S
     model: ModelConfig = ModelConfig(timestep=0.005, foot="box", visual_meshes=False)
 
 
@@ -72,6 +73,51 @@ class G1Batch:
         self.ctrl[:, a] = joint_targets
         if self.substeps > late:
             self.batch.step(nstep=self.substeps - late)
+
+    # ------------------------------------------------------------------ domain randomisation
+    def enable_randomization(self) -> None:
+        """Give every simulation its own copy of the randomised model fields (needed before `randomize`)."""
+        b, m = self.batch, self.model
+        self.dr_friction = b.expand("geom_friction")
+        self.dr_mass = b.expand("body_mass")
+        self.dr_gain = b.expand("actuator_gainprm")
+        self.dr_bias = b.expand("actuator_biasprm")
+        self.dr_force = b.expand("actuator_forcerange")
+        self.dr_inertia = b.expand("body_inertia")
+        self.dr_jfric = b.expand("dof_frictionloss")
+        self._nominal = (m.geom_friction.copy(), m.body_mass.copy(), m.actuator_gainprm.copy(),
+                         m.actuator_biasprm.copy(), m.actuator_forcerange.copy())
+        self._nominal_inertia, self._nominal_jfric = m.body_inertia.copy(), m.dof_frictionloss.copy()
+        self.foot_geoms = np.concatenate(self.idx.foot_geoms)
+
+    def randomize(self, ids: np.ndarray, rng: np.random.Generator, R: RandomizationRanges) -> np.ndarray:
+        """A fresh draw from the bridge's ranges for simulations ``ids``, the batched counterpart of
+        ``G1Sim.randomize`` (``randomization.apply_model_params`` plus motor strength): foot friction, body
+        mass and inertia (the world body nominal), joint friction, motor strength scaling kp, kd and the
+        effort limit. Returns each simulation's command latency in whole physics substeps (for `step`)."""
+        fr, ms, g, bi, fo = self._nominal
+        k = len(ids)
+        r, dt = rng, self.model.opt.timestep
+        self.dr_friction[ids] = fr
+        self.dr_friction[np.ix_(ids, self.foot_geoms, [0])] = r.uniform(*R.foot_friction, (k, 1, 1))
+        mass_s = r.uniform(*R.mass_scale, (k, ms.shape[0]))
+        inertia_s = r.uniform(*R.inertia_scale, (k, ms.shape[0]))
+        mass_s[:, 0] = inertia_s[:, 0] = 1.0
+        self.dr_mass[ids] = ms * mass_s
+        self.dr_inertia[ids] = self._nominal_inertia * inertia_s[..., None]
+        self.dr_jfric[ids] = self._nominal_jfric
+        self.dr_jfric[np.ix_(ids, self.idx.dof_adr)] = r.uniform(*R.joint_friction, (k, NUM_JOINTS))
+        # the bridge rounds its latency to whole 1 ms steps; here to whole physics substeps
+        latency_steps = np.rint(r.uniform(*R.latency_s, k) / dt).astype(np.int64)
+        s = r.uniform(*R.motor_strength, (k, NUM_JOINTS))
+        a = self.idx.actuator_ids
+        self.dr_gain[ids] = g
+        self.dr_bias[ids] = bi
+        self.dr_force[ids] = fo
+        self.dr_gain[np.ix_(ids, a, [0])] = g[a, 0][None, :, None] * s[..., None]
+        self.dr_bias[np.ix_(ids, a, [1, 2])] = bi[a][:, [1, 2]][None] * s[..., None]
+        self.dr_force[np.ix_(ids, a, [0, 1])] = fo[a][None] * s[..., None]
+        return latency_steps
 
     @property
     def base_height(self) -> np.ndarray:

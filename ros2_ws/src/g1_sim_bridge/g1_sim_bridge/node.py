@@ -14,33 +14,32 @@ Two clock modes behind one interface:
 """
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import signal
-import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion, Vector3
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from style_msgs.msg import FootContacts, JointTargets, RobotState
 from style_msgs.srv import Perturb, ResetSim
 
-from g1_robot import JOINT_NAMES
-from styleg1_bringup.interfaces import READY_LINE, TOPICS
-from styleg1_bringup.realtime import exit_if_shutdown_hangs, freeze_heap, parse_priority, prepare_process, raise_thread_priority
-from g1_sim_bridge.model import ModelConfig
-from g1_sim_bridge.ros_convert import reference_frame_pose, wxyz_to_xyzw, xyzw_to_wxyz
-from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig, SimStatus
+from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES
+from styleg1_common.geometry import wxyz_to_xyzw, xyzw_to_wxyz
+from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
+from styleg1_ros.messages import reference_from_msg
+from styleg1_ros.params import declare_options, option
+from styleg1_ros.realtime import freeze_heap, parse_priority, prepare_process, raise_thread_priority
+from styleg1_ros.run import Spin, run_node
+from g1_robot.model import ModelConfig
+from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
 
 
 
@@ -98,13 +97,31 @@ class TickStats:
                 "lag_p50_ms": lag.get("p50_ms"), "lag_p99_ms": lag.get("p99_ms"), "lag_max_ms": lag.get("max_ms")}
 
 
+@dataclass
+class BridgeOptions:
+    """The bridge's ROS parameters (``--ros-args -p name:=value`` or ``--params-file``)."""
+
+    mode: str = option("lockstep", "clock mode", choices=CLOCK_MODES)
+    pd_rate: float = option(1000.0, "PD / physics rate, Hz", lo=100.0, hi=10000.0)
+    control_period: float = option(CONTROL_PERIOD_S, "s: advanced per command (lockstep), state publication period "
+                                   "(realtime), and the simulator's stale-target period", lo=0.001, hi=1.0)
+    gain_set: str = option("stiff", "default PD gains (robot table gain set)")
+    randomize_seed: int = option(-1, ">= 0: domain randomisation draw", lo=-1, hi=2**31 - 1)
+    rt_priority: str = option("auto", "realtime: SCHED_FIFO priority of the physics thread (1-99, 'auto' = 20, "
+                              "'off'); falls back to nice -5, then to normal priority where the OS refuses",
+                              dynamic=True)
+    cpus: list[int] = option([], "pin the bridge process to these CPUs (empty: no pinning)")
+    stats_out: Path | None = option(None, "write loop timing / CPU figures (JSON) at exit")
+
+
 class G1BridgeNode(Node):
     SUBSTEP_WAKE = 5  # PD steps between wake-ups of the realtime physics thread
     WAKE_MARGIN_S = 5e-5
 
-    def __init__(self, args: argparse.Namespace):
+    def __init__(self):
         super().__init__("g1_sim_bridge")
-        self.args = args
+        args = self.args = declare_options(self, BridgeOptions)
+        self.rt_priority = parse_priority(str(args.rt_priority))
         self.lock = threading.RLock()
         self.sim = G1Sim(SimConfig(model=ModelConfig(timestep=1.0 / args.pd_rate, gain_set=args.gain_set),
                                    control_period=args.control_period))
@@ -202,10 +219,10 @@ class G1BridgeNode(Node):
                     self.sim.reset([p.x, p.y, p.z], xyzw_to_wxyz([o.x, o.y, o.z, o.w]), req.joint_positions,
                                    joint_names=list(req.joint_names) or None, place_on_ground=req.place_on_ground)
                 elif req.mode == ResetSim.Request.MODE_REFERENCE_FRAME:
-                    pose = reference_frame_pose(req.reference, req.frame)
+                    pose = reference_from_msg(req.reference, min_frames=1).frame_pose(req.frame)
                     self.sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
                                    root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel,
-                                   joint_names=pose.joint_names, place_on_ground=req.place_on_ground)
+                                   place_on_ground=req.place_on_ground)
                 else:
                     raise InvalidPose(f"unknown reset mode {req.mode}")
                 if req.randomize:
@@ -304,7 +321,7 @@ class G1BridgeNode(Node):
 
     # ------------------------------------------------------------------ realtime loop
     def _realtime_loop(self) -> None:
-        self.get_logger().info(f"physics thread: {raise_thread_priority(self.args.rt_priority)}")
+        self.get_logger().info(f"physics thread: {raise_thread_priority(self.rt_priority)}")
         try:
             self._paced_steps()
         except Exception as e:  # noqa: BLE001 - the loop must not die silently
@@ -392,59 +409,24 @@ class G1BridgeNode(Node):
         return stats
 
 
-def parse_args(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="g1_sim_bridge", description=__doc__.splitlines()[0])
-    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument("--pd-rate", type=float, default=1000.0, help="PD / physics rate, Hz")
-    ap.add_argument("--control-period", type=float, default=0.02,
-                    help="s: advanced per command (lockstep), state publication period (realtime), and the "
-                         "simulator's stale-target period")
-    ap.add_argument("--gain-set", default="stiff", help="default PD gains (robot table gain set)")
-    ap.add_argument("--randomize-seed", type=int, default=-1, help=">= 0: domain randomisation draw")
-    ap.add_argument("--rt-priority", type=parse_priority, default=parse_priority("auto"),
-                    help="realtime: SCHED_FIFO priority of the physics thread (1-99, 'auto' = 20, 'off'); falls back "
-                         "to nice -5, then to normal priority, where the OS refuses (styleg1_bringup.realtime)")
-    ap.add_argument("--cpus", type=int, nargs="*", default=None, help="pin the bridge process to these CPUs")
-    ap.add_argument("--stats-out", type=Path, default=None, help="write loop timing / CPU figures (JSON) at exit")
-    return ap.parse_args(argv)
-
-
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
-    placement = prepare_process(args.cpus) if args.mode == "realtime" else []
-    rclpy.init()
-    node = G1BridgeNode(args)
-    if args.mode == "realtime":
-        placement.append(freeze_heap())
-    if placement:
-        node.get_logger().info("process placement: " + "; ".join(placement))
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    stop = threading.Event()
+    def build(_args) -> Spin:
+        node = G1BridgeNode()
+        notes = []
+        if node.args.mode == "realtime":
+            notes = prepare_process(node.args.cpus or None)
+            notes.append(freeze_heap())
+        node.start()
 
-    def _on_signal(signum, _frame):
-        stop.set()
-
-    signal.signal(signal.SIGTERM, _on_signal)
-    signal.signal(signal.SIGINT, _on_signal)
-    node.start()
-    print(f"{READY_LINE} g1_sim_bridge pid={os.getpid()}", flush=True)
-    try:
-        while not stop.is_set() and not node.crashed and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
-    stats = node.stop()
-    node.get_logger().info(f"bridge stopping: {json.dumps(stats)}")
-    if args.stats_out:
-        args.stats_out.parent.mkdir(parents=True, exist_ok=True)
-        args.stats_out.write_text(json.dumps(stats, indent=2))
-    executor.remove_node(node)
-    node.destroy_node()
-    if rclpy.ok():
-        rclpy.shutdown()
-    return 1 if node.crashed else 0
+        def on_stop() -> int:
+            stats = node.stop()
+            node.get_logger().info(f"bridge stopping: {json.dumps(stats)}")
+            if node.args.stats_out:
+                node.args.stats_out.parent.mkdir(parents=True, exist_ok=True)
+                node.args.stats_out.write_text(json.dumps(stats, indent=2))
+            return 1 if node.crashed else 0
+        return Spin([(node, SingleThreadedExecutor())], alive=lambda: not node.crashed, on_stop=on_stop, notes=notes)
+    return run_node("g1_sim_bridge", build, argv)
 
 
 if __name__ == "__main__":

@@ -6,26 +6,30 @@ bring it to a pose by hand, and by the integration tests and benchmarks.
 """
 from __future__ import annotations
 
-import argparse
-import os
-import signal
-import sys
-import threading
+from dataclasses import dataclass
 
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from style_msgs.msg import JointTargets, RobotState
 
-from g1_robot import JOINT_NAMES, robot_table
-from styleg1_bringup.realtime import exit_if_shutdown_hangs
-from styleg1_bringup.interfaces import READY_LINE, TOPICS
+from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES, robot_table
+from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
+from styleg1_ros.params import declare_options, option
+from styleg1_ros.run import Spin, run_node
+
+
+@dataclass
+class PoseOptions:
+    mode: str = option("lockstep", "the bridge's clock mode", choices=CLOCK_MODES)
+    period: float = option(CONTROL_PERIOD_S, "realtime: command period, s", lo=0.001, hi=1.0)
+    wait_subscribers: int = option(1, "start commanding once /g1/joint_targets has this many subscribers", lo=0, hi=100)
+    max_sim_time: float = option(0.0, "lockstep: stop commanding at this sim time (s); 0: never", lo=0.0, hi=1e6)
 
 
 class PoseCommander(Node):
-    def __init__(self, args: argparse.Namespace):
+    def __init__(self):
         super().__init__("pose_commander")
-        self.args = args
+        args = self.args = declare_options(self, PoseOptions)
         self.pose = robot_table().default_pose.tolist()
         self.seq = 0
         self.last_step = -1
@@ -62,28 +66,7 @@ class PoseCommander(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="pose_commander", description=__doc__.splitlines()[0])
-    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument("--period", type=float, default=0.02)
-    ap.add_argument("--wait-subscribers", type=int, default=1,
-                    help="start commanding once /g1/joint_targets has this many subscribers")
-    ap.add_argument("--max-sim-time", type=float, default=0.0, help="lockstep: stop commanding at this sim time (s)")
-    args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
-    rclpy.init()
-    node = PoseCommander(args)
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    print(f"{READY_LINE} pose_commander pid={os.getpid()}", flush=True)
-    while not stop.is_set() and rclpy.ok():
-        ex.spin_once(timeout_sec=0.05)
-    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
-    node.destroy_node()
-    if rclpy.ok():
-        rclpy.shutdown()
-    return 0
+    return run_node("pose_commander", lambda _args: Spin([(PoseCommander(), SingleThreadedExecutor())]), argv)
 
 
 if __name__ == "__main__":

@@ -14,8 +14,9 @@ from enum import IntEnum
 import mujoco
 import numpy as np
 
-from g1_robot import JOINT_NAMES, NUM_JOINTS, robot_table
-from g1_sim_bridge.model import ModelConfig, ModelIndex, build_model
+from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES, NUM_JOINTS, robot_table
+from g1_robot.model import ModelConfig, ModelIndex, build_model
+from styleg1_common.geometry import tilt_wxyz
 from g1_sim_bridge.randomization import (
     NominalParams, RandomizationRanges, RandomizationSample, apply_model_params, sample,
 )
@@ -41,7 +42,7 @@ class InvalidPose(ValueError):
 @dataclass(frozen=True)
 class SimConfig:
     model: ModelConfig = ModelConfig()
-    control_period: float = 0.02     # s, the tracker's period (50 Hz)
+    control_period: float = CONTROL_PERIOD_S  # s, the tracker's period (50 Hz)
     stale_periods: int = 3           # no targets for longer than this many periods -> hold with damping
     hold_kd_scale: float = 3.0       # damping multiplier while holding
     fall_height: float = 0.35        # m, pelvis below this -> fallen
@@ -90,13 +91,6 @@ class GroundTruth:
     base_ang_vel_world: np.ndarray
     foot_contact: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))
     foot_force: np.ndarray = field(default_factory=lambda: np.zeros(2))
-
-
-def _quat_tilt(quat_wxyz: np.ndarray) -> float:
-    """Angle (rad) between the body z axis and the world z axis."""
-    w, x, y, z = quat_wxyz
-    zz = 1.0 - 2.0 * (x * x + y * y)
-    return math.acos(max(-1.0, min(1.0, zz)))
 
 
 class G1Sim:
@@ -353,7 +347,7 @@ class G1Sim:
             return True
         if self.status in (SimStatus.OK, SimStatus.STALE_HOLD):
             z = float(d.qpos[2])
-            tilt = math.degrees(_quat_tilt(d.qpos[3:7]))
+            tilt = math.degrees(float(tilt_wxyz(d.qpos[3:7])))
             if z < self.cfg.fall_height or tilt > self.cfg.fall_tilt_deg:
                 self._set_status(SimStatus.FALLEN, f"fall at t={self.sim_time:.3f} s: pelvis height {z:.2f} m, tilt {tilt:.0f} deg")
         return False

@@ -61,7 +61,7 @@ def _worker_init() -> None:
 
 
 def load_input(path: Path) -> tuple[np.ndarray, float]:
-    from .core import load_bvh_rep103
+    from .human_input import load_bvh_rep103
 
     if path.suffix.lower() == ".bvh":
         return load_bvh_rep103(path)
@@ -72,7 +72,8 @@ def load_input(path: Path) -> tuple[np.ndarray, float]:
 
 def process(job: tuple[str, str]) -> dict:
     """Retarget one file into `out`; returns its summary row. Never raises (errors become rows)."""
-    from .core import human_metrics, retarget
+    from .core import retarget
+    from .quality import human_metrics
 
     src, out = Path(job[0]), Path(job[1])
     row = {"file": str(src), "out": str(out), **clip_labels(src)}
@@ -109,7 +110,9 @@ def _row_from(ref) -> dict:
 
 
 def row_from_cache(src: Path, out: Path) -> dict:
-    from .core import G1Reference, human_metrics
+    from g1_robot.reference import G1Reference
+
+    from .quality import human_metrics
 
     ref = G1Reference.load(out)
     if "metrics" not in ref.info:

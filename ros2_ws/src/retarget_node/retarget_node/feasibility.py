@@ -9,12 +9,13 @@ IK residual and foot penetration. A rejected reference is reported with every fa
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from g1_robot import FOOT_BODIES, JOINT_NAMES, robot_table
+from g1_robot.reference import FeasibilityResult
 
 REASON_CODES = ("joint_limits", "joint_speed", "self_collision", "balance", "ik_residual", "foot_penetration")
 
@@ -33,30 +34,6 @@ class FilterConfig:
     max_ik_residual_primary: float = 0.10  # m, root and feet (the keypoints the IK weights first)
     max_ik_residual: float = 0.25          # m, any keypoint (arms and knees yield to feet, limits and collisions)
     max_penetration: float = 0.01          # m
-
-
-@dataclass
-class FeasibilityResult:
-    """The fields of style_msgs/FeasibilityReport, plus machine-readable reason codes."""
-
-    feasible: bool = True
-    reasons: list[str] = field(default_factory=list)
-    joint_limit_violations: int = 0
-    max_joint_speed_ratio: float = 0.0
-    max_joint_speed_joint: str = ""
-    self_collision_frames: int = 0
-    max_unbalanced_duration_s: float = 0.0
-    max_ik_residual_m: float = 0.0
-    max_foot_penetration_m: float = 0.0
-    codes: list[str] = field(default_factory=list)
-    collision_pairs: list[str] = field(default_factory=list)
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "FeasibilityResult":
-        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
 
 
 def _hull(points: np.ndarray) -> np.ndarray:
@@ -109,7 +86,7 @@ class FeasibilityChecker:
     """Holds the MuJoCo model (built once per process) and runs every check on a G1Reference."""
 
     def __init__(self, cfg: FilterConfig = FilterConfig()):
-        from g1_sim_bridge.model import FLOOR_GEOM, ModelConfig, build_model
+        from g1_robot.model import FLOOR_GEOM, ModelConfig, build_model
 
         from .robot_model import g1_kinematics
 

@@ -9,24 +9,22 @@ Infeasible references are still returned/published, with feasibility.feasible=fa
 """
 from __future__ import annotations
 
-import argparse
-import os
-import signal
-import sys
 import threading
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from style_msgs.msg import HumanMotion, RobotReference
 from style_msgs.srv import RetargetMotion
 
-from styleg1_bringup.realtime import exit_if_shutdown_hangs
-from styleg1_bringup.interfaces import READY_LINE, SERVICES, TOPICS
+from styleg1_ros.interfaces import SERVICES, TOPICS
+from styleg1_ros.run import Spin, run_node
 
-from .convert import human_motion_to_joints, reference_to_msg
-from .core import RetargetConfig, RetargetError, retarget
+from styleg1_ros.messages import reference_to_msg
+
+from .convert import human_motion_to_joints
+from .config import RetargetConfig, RetargetError
+from .core import retarget
 from .feasibility import FeasibilityChecker
 from .robot_model import g1_kinematics
 
@@ -35,9 +33,8 @@ assert SERVICE in SERVICES
 
 
 class RetargetNode(Node):
-    def __init__(self, args: argparse.Namespace):
+    def __init__(self):
         super().__init__("retarget_node")
-        self.args = args
         self.cfg = RetargetConfig()
         self.kin = g1_kinematics()
         self.checker = FeasibilityChecker()
@@ -103,40 +100,20 @@ class RetargetNode(Node):
                                f"feasible={msg.feasibility.feasible}) and published on /reference")
 
 
-def parse_args(argv=None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    return ap.parse_args(argv)
-
-
 def main(argv=None) -> int:
-    args = parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
-    rclpy.init()
-    node = RetargetNode(args)
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
+    node: RetargetNode | None = None
 
-    def _on_signal(signum, frame):  # noqa: ARG001
-        stop.set()
+    def build(_args) -> Spin:
+        nonlocal node
+        node = RetargetNode()
 
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
-    print(f"{READY_LINE} retarget_node pid={os.getpid()}", flush=True)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            ex.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
-        node.get_logger().info(f"retarget node stopping: served {node.served}, failed {node.failed}, "
-                               f"published {node.published}")
-        ex.remove_node(node)
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+        def on_stop() -> int:
+            node.get_logger().info(f"retarget node stopping: served {node.served}, failed {node.failed}, "
+                                   f"published {node.published}")
+            return 0
+        return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop)
+    return run_node("retarget_node", build, argv)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -17,7 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from style_gen_node.motion.skeleton import SMPL22_PARENTS  # noqa: E402
+from human_motion.skeleton import SMPL22_PARENTS  # noqa: E402
 
 HUMAN_OFFSET = np.array([0.0, 1.0, 0.0])  # the skeleton is drawn 1 m to the robot's left
 
@@ -35,7 +35,7 @@ def _add_capsule(scene, a, b, radius, rgba) -> None:
 
 def render_frames(ref, human: np.ndarray | None = None, width: int = 480, height: int = 320, every: int = 2):
     from g1_robot import JOINT_NAMES
-    from g1_sim_bridge.model import ModelConfig, build_model
+    from g1_robot.model import ModelConfig, build_model
 
     model = build_model(ModelConfig())
     data = mujoco.MjData(model)
@@ -77,7 +77,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import imageio.v2 as imageio
 
-    from .core import G1Reference, load_bvh_rep103, retarget
+    from g1_robot.reference import G1Reference
+
+    from .core import retarget
+    from .human_input import load_bvh_rep103
 
     if a.reference:
         ref = G1Reference.load(a.reference)

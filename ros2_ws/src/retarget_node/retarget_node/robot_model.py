@@ -174,10 +174,10 @@ class Capsule:
 
 @lru_cache(maxsize=1)
 def collision_capsules() -> dict[str, Capsule]:
-    """Capsule/sphere collision geoms of the simulator's MuJoCo model (g1_sim_bridge.model), by geom name."""
+    """Capsule/sphere collision geoms of the simulator's MuJoCo model (g1_robot.model), by geom name."""
     import mujoco
 
-    from g1_sim_bridge.model import ModelConfig, build_model
+    from g1_robot.model import ModelConfig, build_model
 
     m = build_model(ModelConfig(visual_meshes=False))
     out = {}

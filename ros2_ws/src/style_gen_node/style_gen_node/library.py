@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", default=None, help="data root (default $STYLEG1_DATA or ../shared/data)")
     p.add_argument("--seed", type=int, default=0, help="split seed (must match training)")
     args = p.parse_args(argv)
-    from .motion import dataset as D
+    from human_motion import dataset as D
 
     torch.set_num_threads(1)
     d = args.model_dir or default_model_dir()

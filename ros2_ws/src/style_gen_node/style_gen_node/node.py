@@ -1,12 +1,12 @@
 """style_gen_node: the generate service ``/style_gen/generate`` and the ``/style_gen/motion`` topic.
 
-    python -m style_gen_node.node [--model-dir models/generator] [--allowed-root DIR ...]
+    python -m style_gen_node.node [--ros-args -p model_dir:=models/generator -p denoiser:=denoiser.pt ...]
 
 Requests (style_msgs/srv/GenerateMotion) name content and style by library id or by a BVH path under
 an allowed root (default: the shared data root and the repository). The handling core is
 :class:`style_gen_node.service.GeneratorService`; every bad request gets ``success=false`` and a message,
 and the node keeps serving. Requests are served one at a time by a single-threaded executor; the
-service's request queue (QoS depth ``--queue-depth``, reliable) holds the ones waiting, so concurrent
+service's request queue (QoS depth parameter ``queue_depth``, reliable) holds the ones waiting, so concurrent
 requests are queued, not dropped. Without trained checkpoints every request is answered
 ``success=false`` with "generator not trained: run ...". Prints ``STYLEG1_READY style_gen_node pid=...``
 once it serves.
@@ -14,40 +14,36 @@ once it serves.
 
 from __future__ import annotations
 
-import argparse
-import os
-import signal
-import sys
-import threading
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from style_msgs.msg import HumanMotion
 from style_msgs.srv import GenerateMotion
 
-from styleg1_bringup.realtime import exit_if_shutdown_hangs
-from styleg1_bringup.interfaces import READY_LINE, TOPICS
+from styleg1_ros.interfaces import TOPICS
+from styleg1_ros.params import declare_options, option
+from styleg1_ros.run import Spin, run_node
 
-from .motion.dataset import data_root, repo_root
-from .motion.skeleton import SMPL22_JOINT_NAMES
+from styleg1_common.paths import data_root, repo_root
+from human_motion.skeleton import SMPL22_JOINT_NAMES
 from .service import GeneratorService, Request, Result, ServiceConfig
 
 
-def parse_args(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description="StyleG1 generator node")
-    p.add_argument("--model-dir", type=Path, default=None, help="checkpoints (default models/generator)")
-    p.add_argument("--denoiser", default="denoiser.pt", help="denoiser checkpoint file in --model-dir")
-    p.add_argument("--allowed-root", type=Path, action="append", default=None,
-                   help="directory BVH paths may come from (repeatable; default: shared data root and repo)")
-    p.add_argument("--max-guidance", type=float, default=5.0)
-    p.add_argument("--max-steps", type=int, default=1000)
-    p.add_argument("--queue-depth", type=int, default=100, help="requests held while one is generated")
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
-    return p.parse_args(argv)
+@dataclass
+class GenOptions:
+    """The node's ROS parameters (``--ros-args -p name:=value`` or ``--params-file``)."""
+
+    model_dir: Path | None = option(None, "checkpoint folder (default: models/generator)")
+    denoiser: str = option("denoiser.pt", "denoiser checkpoint file in model_dir (e.g. denoiser_mcm_ldm.pt)")
+    allowed_root: list[str] = option([], "folders BVH paths may come from (default: shared data root and repo)")
+    max_guidance: float = option(5.0, "largest guidance scale a request may ask for", lo=0.0, hi=50.0)
+    max_steps: int = option(1000, "most sampling steps a request may ask for", lo=1, hi=1000)
+    queue_depth: int = option(100, "requests held while one is generated", lo=1, hi=10000)
+    threads: int = option(1, "torch threads", lo=1, hi=256)
 
 
 def to_msg(res: Result, stamp) -> HumanMotion:
@@ -66,9 +62,13 @@ def to_msg(res: Result, stamp) -> HumanMotion:
 
 
 class StyleGenNode(Node):
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self) -> None:
         super().__init__("style_gen_node")
-        roots = args.allowed_root or [data_root(), repo_root()]
+        args = self.opts = declare_options(self, GenOptions)
+        import torch
+
+        torch.set_num_threads(args.threads)
+        roots = [Path(r) for r in args.allowed_root] or [data_root(), repo_root()]
         cfg = ServiceConfig(allowed_roots=roots, max_guidance=args.max_guidance, max_steps=args.max_steps)
         self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser)
         spec = TOPICS["/style_gen/motion"]
@@ -98,29 +98,7 @@ class StyleGenNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
-    import torch
-
-    torch.set_num_threads(max(1, args.threads))
-    rclpy.init()
-    node = StyleGenNode(args)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    print(f"{READY_LINE} style_gen_node pid={os.getpid()}", flush=True)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
-    executor.remove_node(node)
-    node.destroy_node()
-    if rclpy.ok():
-        rclpy.shutdown()
-    return 0
+    return run_node("style_gen_node", lambda _args: Spin([(StyleGenNode(), SingleThreadedExecutor())]), argv)
 
 
 if __name__ == "__main__":

@@ -23,8 +23,9 @@ from .diffusion import NoiseSchedule, ddim_sample
 from .models.denoiser import Denoiser
 from .models.style_encoder import StyleEncoder
 from .models.vae import MotionVAE
-from .motion import features as F
-from .motion.dataset import FPS, repo_root
+from human_motion import features as F
+from human_motion.dataset import FPS
+from styleg1_common.paths import repo_root
 
 MODEL_DIR_ENV = "STYLEG1_GENERATOR_DIR"
 VAE_FILE, STYLE_FILE, DENOISER_FILE, LIBRARY_FILE = "vae.pt", "style_encoder.pt", "denoiser.pt", "library.pt"

@@ -20,10 +20,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .motion import bvh as B
-from .motion import features as F
-from .motion.dataset import FPS, data_root, repo_root
-from .motion.skeleton import MAPPINGS
+from human_motion import bvh as B
+from human_motion import features as F
+from human_motion.dataset import FPS
+from styleg1_common.paths import data_root, repo_root
+from human_motion.skeleton import MAPPINGS
 from .pipeline import TRAIN_COMMANDS, GeneratorBundle, NotTrained
 
 
@@ -74,7 +75,7 @@ def canonical_style(name: str) -> str:
     """A style name of either data set's own vocabulary -> the unified library id (``tired`` -> ``exhausted``,
     ``old`` -> ``elderly``, ``childish`` -> ``youthful``, ``masculinity`` -> ``masculine``); case-insensitive.
     Unknown names are returned as given, so the caller's error lists the ids."""
-    from .motion.dataset import DATASETS, STYLE_SYNONYMS
+    from human_motion.labels import DATASETS, STYLE_SYNONYMS
 
     n = name.strip().lower()
     for d in DATASETS:

@@ -105,13 +105,13 @@ def summarize(bag_dir: Path) -> dict:
 
 
 def recorded_reference(bag_dir: Path):
-    """The last /reference in the bag as (ReferenceArrays, end-effector names), or None.
+    """The last /reference in the bag as (G1Reference, end-effector names), or None.
 
-    The bag row goes through the tracker's own message converter, so a reference reads the same from a bag
-    as from the wire."""
+    The bag row goes through the one message converter (``styleg1_ros.messages``), so a reference reads the
+    same from a bag as from the wire."""
     from types import SimpleNamespace
 
-    from tracker_node.node import reference_from_msg
+    from styleg1_ros.messages import reference_from_msg
 
     r = read_bag(bag_dir, ["/reference"]).get("/reference")
     if r is None or not len(r):
@@ -149,7 +149,7 @@ def bag_report(bag_dir: Path, out_dir: Path, video: bool = True) -> dict:
     got = recorded_reference(bag_dir)
     if got is not None:
         ref, ee = got
-        rep["reference_id"] = ref.name
+        rep["reference_id"] = ref.reference_id
         if all(b in ee for b in FOOT_BODIES):
             feet = ref.end_effector_positions[:, [ee.index(b) for b in FOOT_BODIES]]
             rep["reference_metrics"] = motion_metrics(ref.joint_positions, feet, ref.fps)
@@ -291,7 +291,7 @@ def foot_positions(m: ExecutedMotion) -> np.ndarray:
     import mujoco
 
     from g1_robot import FOOT_SITES, JOINT_NAMES
-    from g1_sim_bridge.model import ModelConfig, build_model
+    from g1_robot.model import ModelConfig, build_model
 
     model = build_model(ModelConfig(visual_meshes=False))
     data = mujoco.MjData(model)
@@ -310,7 +310,7 @@ def foot_positions(m: ExecutedMotion) -> np.ndarray:
 
 def motion_metrics(joint_positions: np.ndarray, feet: np.ndarray, fps: float) -> dict:
     """FSF / A_pos / J_pos (paper eq. 9-13) of a robot trajectory: feet (T,2,3) z-up, joints (T,29)."""
-    from style_gen_node.motion import metrics
+    from human_motion import metrics
 
     return {"fsf_m_per_frame": float(metrics.fsf(feet, fps, "z", foot_indices=None)),
             "a_pos": float(metrics.a_pos(joint_positions, fps)), "j_pos": float(metrics.j_pos(joint_positions, fps)),
@@ -329,7 +329,7 @@ def render_video(m: ExecutedMotion, out: Path, fps_out: float = 25.0, width: int
     if out.suffix.lower() == ".gif":
         imageio.mimsave(out, frames, duration=every / m.fps, loop=0)
     else:
-        from style_gen_node.motion.render import write_mp4
+        from human_motion.render import write_mp4
 
         write_mp4(frames, out, m.fps / every)
     return out

@@ -20,13 +20,13 @@ import numpy as np
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from styleg1_bringup.interfaces import TOPICS
+from styleg1_ros.interfaces import TOPICS
 
 BAG_VERSION = 8
 
 
 def msg_dir() -> Path:
-    from g1_robot import repo_root
+    from styleg1_common.paths import repo_root
 
     return repo_root() / "ros2_ws" / "src" / "style_msgs" / "msg"
 

@@ -25,8 +25,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from styleg1_common.paths import data_root
+
 from styleg1_bringup.graph import Graph, NodeSpec, python_module
-from styleg1_bringup.interfaces import BRIDGE_TOPICS
+from styleg1_ros.params import ros_params
+from styleg1_ros.interfaces import BRIDGE_TOPICS
 from styleg1_bringup.recorder import MATCHED_LINE
 
 DEFAULT_CONTENT = "walk"
@@ -34,10 +37,6 @@ DEFAULT_STYLE = "proud"
 NODES = ("trial_recorder", "g1_sim_bridge", "style_gen_node", "retarget_node", "tracker_node")
 # the processes each stage cannot do without (the recorder is needed throughout: no bag, no trial)
 NEEDS = {"generate": ("style_gen_node",), "retarget": ("retarget_node",), "track": ("g1_sim_bridge", "tracker_node")}
-
-
-def data_root() -> Path:
-    return Path(os.environ.get("STYLEG1_DATA", Path(__file__).resolve().parents[4].parent / "shared" / "data"))
 
 
 def resolve_motion(name_or_path: str) -> str:
@@ -80,12 +79,12 @@ class MainJob:
             return python_module(name, "styleg1_bringup.recorder", "--out", bag, "--mode", self.mode,
                                  "--wait-publishers", *BRIDGE_TOPICS, *extra)
         if name == "g1_sim_bridge":
-            return python_module(name, "g1_sim_bridge.node", "--mode", self.mode, "--stats-out",
-                                 self.out / "bridge_stats.json", *extra)
+            return python_module(name, "g1_sim_bridge.node",
+                                 *ros_params(mode=self.mode, stats_out=self.out / "bridge_stats.json"), *extra)
         module = {"style_gen_node": "style_gen_node.node", "retarget_node": "retarget_node.node",
                   "tracker_node": "tracker_node.node"}[name]
         if name == "tracker_node":
-            return python_module(name, module, "--mode", self.mode, "--stats-out", self.out / "tracker_stats.json",
+            return python_module(name, module, *ros_params(mode=self.mode, stats_out=self.out / "tracker_stats.json"),
                                  *extra)
         return python_module(name, module, *extra)
 
@@ -188,7 +187,7 @@ class MainJob:
                 o.stages["generate"] = f"ok: {gen.message}"
             elif content.lower().endswith(".bvh") and gen.message.startswith("generator not trained"):
                 from retarget_node.convert import joints_to_human_motion
-                from retarget_node.core import load_bvh_rep103
+                from retarget_node.human_input import load_bvh_rep103
 
                 joints, fps = load_bvh_rep103(content)
                 motion = joints_to_human_motion(joints, fps, motion_id=f"content:{Path(content).stem}",
@@ -310,8 +309,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--strict", action="store_true", help="exit 1 when the trial fails (default: 0 once the report is written)")
     ap.add_argument("--track-timeout", type=float, default=900.0, help="s of wall time the tracking stage may take")
+    ap.add_argument("--params-file", type=Path, default=None,
+                    help="ROS 2 parameters YAML given to every node (sections by node name, e.g. tracker_node: "
+                         "ros__parameters: stale_periods: 5; see docs/params.example.yaml)")
     args = ap.parse_args(argv)
     args.out = args.out or Path("runs") / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.params_file is not None:
+        if not args.params_file.is_file():
+            ap.error(f"--params-file {args.params_file}: no such file")
+        file_args = ["--ros-args", "--params-file", str(args.params_file.resolve())]
+        args.node_args = {n: list(file_args) for n in NODES[1:]}
     return args
 
 

@@ -17,7 +17,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from styleg1_bringup.interfaces import READY_LINE
+from styleg1_ros.interfaces import READY_LINE
 
 
 @dataclass

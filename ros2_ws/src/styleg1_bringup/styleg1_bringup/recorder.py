@@ -19,8 +19,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from styleg1_bringup.bag import BagWriter
-from styleg1_bringup.realtime import exit_if_shutdown_hangs
-from styleg1_bringup.interfaces import CLOCK_MODES, READY_LINE, STREAM_DEPTH, TOPICS
+from styleg1_ros.realtime import exit_if_shutdown_hangs
+from styleg1_ros.interfaces import CLOCK_MODES, READY_LINE, STREAM_DEPTH, TOPICS
 
 MATCHED_LINE = "STYLEG1_MATCHED"
 

@@ -18,7 +18,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from styleg1_bringup.graph import Graph, python_module
-from styleg1_bringup.interfaces import BRIDGE_TOPICS, TOPICS
+from styleg1_ros.interfaces import BRIDGE_TOPICS, TOPICS
+from styleg1_ros.params import ros_params
 from styleg1_bringup.recorder import MATCHED_LINE
 
 
@@ -109,15 +110,16 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
         try:
             graph.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out / "bag",
                                       "--topics", *topics, "--wait-publishers", *BRIDGE_TOPICS, "--mode", mode))
-            graph.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", "--mode", mode, "--stats-out",
-                                      out / "bridge_stats.json", "--randomize-seed", randomize_seed))
+            graph.start(python_module("g1_sim_bridge", "g1_sim_bridge.node",
+                                      *ros_params(mode=mode, stats_out=out / "bridge_stats.json",
+                                                  randomize_seed=randomize_seed)))
             if not graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30.0):
                 raise RuntimeError("recorder received nothing from the bridge (DDS discovery failed?)")
             if not watcher.wait_first(30.0):
                 raise RuntimeError("trial monitor received no /clock from the bridge (DDS discovery failed?)")
-            graph.start(python_module("pose_commander", "g1_sim_bridge.pose_commander", "--mode", mode,
-                                      "--max-sim-time", duration,
-                                      "--wait-subscribers", 2))  # the bridge and the recorder
+            graph.start(python_module("pose_commander", "g1_sim_bridge.pose_commander",
+                                      *ros_params(mode=mode, max_sim_time=float(duration),
+                                                  wait_subscribers=2)))  # the bridge and the recorder
             # lockstep time stands still until the first command; realtime time runs from the bridge's start
             t_cmd = 0.0
             if mode == "realtime":

@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from g1_robot import NUM_JOINTS, robot_table
-from tracker_node.policy import PolicyConfig, ProprioHistory, TrackerPolicy, assemble, load_policy, proprio_frame
-from tracker_node.reference import ReferenceArrays, ReferenceBank
+from g1_robot.reference import G1Reference
+from tracker_node.policy import (PolicyConfig, ProprioHistory, TrackerPolicy, action_to_target, assemble, load_policy,
+                                 proprio_frame)
+from tracker_node.reference import ReferenceBank
 
 
 class Mode(IntEnum):
@@ -82,18 +84,16 @@ class TrackingController:
         of the realtime stalls, which were the executor's; see tracker_node.node.) Returns the seconds it took."""
         import time
 
-        from tracker_node.reference import ReferenceArrays
-
         t0 = time.perf_counter()
         T, q = 10, self.table.default_pose
-        ref = ReferenceArrays(fps=50.0, root_position=np.tile([0.0, 0.0, 0.78], (T, 1)),
-                              root_orientation=np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)), joint_positions=np.tile(q, (T, 1)),
-                              joint_velocities=np.zeros((T, NUM_JOINTS)), root_linear_velocity_b=np.zeros((T, 3)),
-                              root_angular_velocity_b=np.zeros((T, 3)), foot_contacts=np.ones((T, 2)),
-                              end_effector_positions=np.zeros((T, 1, 3)), name="warm-up")
+        ref = G1Reference(fps=50.0, root_position=np.tile([0.0, 0.0, 0.78], (T, 1)),
+                          root_orientation=np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)), joint_positions=np.tile(q, (T, 1)),
+                          joint_velocities=np.zeros((T, NUM_JOINTS)), root_linear_velocity_b=np.zeros((T, 3)),
+                          root_angular_velocity_b=np.zeros((T, 3)), foot_contacts=np.ones((T, 2)),
+                          end_effector_positions=np.zeros((T, 1, 3)), reference_id="warm-up").checked()
         self.start(ref, 0.0)
         for k in range(ticks):
-            self.step(0.02 * k, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), q.copy(), np.zeros(NUM_JOINTS))
+            self.step(self.cfg.control_dt * k, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), q.copy(), np.zeros(NUM_JOINTS))
         self.bank, self.last_target, self.last_q, self.mode = None, None, None, Mode.IDLE
         if hasattr(self, "ref"):
             del self.ref
@@ -103,7 +103,7 @@ class TrackingController:
     def name(self) -> str:
         return "policy" if self.policy is not None else "pd-playback"
 
-    def start(self, ref: ReferenceArrays, t0: float, start_frame: int = 0) -> None:
+    def start(self, ref: G1Reference, t0: float, start_frame: int = 0) -> None:
         self.bank = ReferenceBank([ref])
         self.ref = ref
         self.t0 = t0 - start_frame / ref.fps
@@ -160,10 +160,9 @@ class TrackingController:
                 self.mode = Mode.HOLD
                 return StepResult(self.hold(), self.mode, False, False, "non-finite action", frame, progress, err)
             self.prev_action = action
-            target = q_next + self.cfg.action_scale * action[0]
+            self.last_target = action_to_target(q_next, action[0], self.cfg)
         else:
-            target = q_next
+            self.last_target = action_to_target(q_next, None, self.cfg)
         self.mode = Mode.TRACKING
-        self.last_target = self.table.clamp(target)
         return StepResult(Command(self.last_target.copy(), self.kp.copy(), self.kd.copy()), self.mode, False, False,
                           "", frame, progress, err)

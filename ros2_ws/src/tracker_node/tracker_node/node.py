@@ -6,14 +6,11 @@ has arrived for more than 3 control periods, and ends the trial if the state sta
 """
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import traceback
-import signal
-import sys
 import threading
 import time
+import traceback
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,68 +25,22 @@ from style_msgs.srv import ResetSim
 
 from builtin_interfaces.msg import Time
 
-from g1_robot import JOINT_NAMES, repo_root
-from styleg1_bringup.interfaces import READY_LINE, TOPICS
-from styleg1_bringup.realtime import exit_if_shutdown_hangs, GcPauses, freeze_heap, lower_nice, parse_priority, prepare_process, raise_thread_priority
+from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES
+from g1_robot.reference import G1Reference
+from styleg1_common.paths import repo_root
+from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
+from styleg1_ros.messages import reference_from_msg
+from styleg1_ros.params import declare_options, option
+from styleg1_ros.realtime import GcPauses, freeze_heap, lower_nice, parse_priority, prepare_process, raise_thread_priority
+from styleg1_ros.run import Spin, run_node
 from tracker_node.controller import Command, Mode, TrackingController
-from tracker_node.reference import ReferenceArrays
+from tracker_node.latency import LatencyStats
 
 DEFAULT_POLICY = "models/tracker/walk_generalist/policy.pt"
 
 
-def reference_from_msg(msg: RobotReference) -> ReferenceArrays:
-    """RobotReference -> ReferenceArrays; ValueError naming what is wrong."""
-    T = int(msg.num_frames)
-    if T < 2:
-        raise ValueError(f"reference has {T} frame(s); need at least 2")
-    if msg.fps <= 0 or not np.isfinite(msg.fps):
-        raise ValueError(f"reference fps {msg.fps} is not positive")
-    names = list(msg.joint_names)
-    if names and names != list(JOINT_NAMES):
-        unknown = [n for n in names if n not in JOINT_NAMES]
-        raise ValueError(f"reference joints must be the robot table's 29 in order (unknown: {unknown[:3]})")
-    K = len(msg.end_effector_names) or max(1, len(msg.end_effector_positions) // (3 * T))
-    d = {
-        "fps": np.asarray(msg.fps), "root_position": np.asarray(msg.root_position),
-        "root_orientation": np.asarray(msg.root_orientation), "joint_positions": np.asarray(msg.joint_positions),
-        "joint_velocities": np.asarray(msg.joint_velocities) if len(msg.joint_velocities) else np.zeros(T * 29),
-        "root_linear_velocity_b": np.asarray(msg.root_linear_velocity_b) if len(msg.root_linear_velocity_b) else np.zeros(T * 3),
-        "root_angular_velocity_b": np.asarray(msg.root_angular_velocity_b) if len(msg.root_angular_velocity_b) else np.zeros(T * 3),
-        "foot_contacts": np.asarray(msg.foot_contacts, dtype=np.float64) if len(msg.foot_contacts) else np.ones(T * 2),
-        "end_effector_positions": np.asarray(msg.end_effector_positions) if len(msg.end_effector_positions) else np.zeros(T * 3),
-    }
-    sizes = {"root_position": 3, "root_orientation": 4, "joint_positions": 29, "joint_velocities": 29,
-             "root_linear_velocity_b": 3, "root_angular_velocity_b": 3, "foot_contacts": 2}
-    for k, w in sizes.items():
-        if d[k].size != T * w:
-            raise ValueError(f"reference field {k} has {d[k].size} values, expected {T}x{w}")
-    if d["end_effector_positions"].size % (T * 3):
-        raise ValueError("reference end_effector_positions is not T x K x 3")
-    del K
-    return ReferenceArrays.from_object(d, name=msg.reference_id)
-
-
-def reference_to_msg(ref: ReferenceArrays, end_effector_names: list[str] | None = None) -> RobotReference:
-    from g1_robot import END_EFFECTOR_BODIES
-
-    m = RobotReference()
-    m.reference_id, m.fps, m.num_frames = ref.name, float(ref.fps), ref.num_frames
-    m.joint_names = list(JOINT_NAMES)
-    m.root_position = ref.root_position.ravel().tolist()
-    m.root_orientation = ref.root_orientation.ravel().tolist()
-    m.joint_positions = ref.joint_positions.ravel().tolist()
-    m.joint_velocities = ref.joint_velocities.ravel().tolist()
-    m.root_linear_velocity_b = ref.root_linear_velocity_b.ravel().tolist()
-    m.root_angular_velocity_b = ref.root_angular_velocity_b.ravel().tolist()
-    m.foot_contacts = [int(v > 0.5) for v in ref.foot_contacts.ravel()]
-    m.end_effector_names = end_effector_names or list(END_EFFECTOR_BODIES[:ref.end_effector_positions.shape[1]])
-    m.end_effector_positions = ref.end_effector_positions.ravel().tolist()
-    m.feasibility.feasible = True
-    return m
-
-
 class Trial:
-    def __init__(self, ref: ReferenceArrays, start_frame: int):
+    def __init__(self, ref: G1Reference, start_frame: int):
         self.ref, self.start_frame = ref, start_frame
         self.started = False
         self.done = threading.Event()
@@ -102,63 +53,42 @@ class Trial:
         self.min_reset_count = 0  # the bridge's reset_count from the trial's reset on
 
 
-class LatencyStats:
-    """Wall-clock figures of the control path, as the tracker sees it (realtime mode is where they matter).
+@dataclass
+class TrackerOptions:
+    """The tracker's ROS parameters (``--ros-args -p name:=value`` or ``--params-file``)."""
 
-    * ``compute``: state callback entered -> joint targets published (observation, policy, safety rules);
-    * ``state_gap``: wall time between two consecutive robot states (20 ms when the stream is healthy; a
-      hole in the stream shows up here as a gap of several periods);
-    * ``state_age``: how late each state arrived against the bridge's clock, i.e. its wall arrival time
-      minus its stamp, less the smallest such offset of the trial (the clock offset). The floor is the
-      fastest delivery seen, so this is the delay added on top of it.
-    """
-
-    def __init__(self) -> None:
-        self.compute: list[float] = []
-        self.gap: list[float] = []
-        self.offsets: list[float] = []
-        self._last: float | None = None
-
-    def state(self, wall: float, stamp: float) -> None:
-        if self._last is not None:
-            self.gap.append(wall - self._last)
-        self._last = wall
-        self.offsets.append(wall - stamp)
-
-    def summary(self) -> dict:
-        def pct(v) -> dict:
-            if not len(v):
-                return {}
-            a = np.asarray(v) * 1e3
-            return {"n": int(a.size), "p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)),
-                    "max_ms": float(a.max())}
-        off = np.asarray(self.offsets)
-        return {"compute": pct(self.compute), "state_gap": pct(self.gap),
-                "state_age": pct(off - off.min()) if off.size else {}}
-
-
-def static_reference(ref: ReferenceArrays, duration_s: float) -> ReferenceArrays:
-    """The last frame of ``ref`` held still for ``duration_s``: what the policy tracks while settling."""
-    T = max(2, int(round(duration_s * ref.fps)))
-    rep = lambda a: np.repeat(np.asarray(a)[-1:], T, axis=0)  # noqa: E731
-    return ReferenceArrays(fps=ref.fps, root_position=rep(ref.root_position), root_orientation=rep(ref.root_orientation),
-                           joint_positions=rep(ref.joint_positions),
-                           joint_velocities=np.zeros((T, ref.joint_velocities.shape[1])),
-                           root_linear_velocity_b=np.zeros((T, 3)), root_angular_velocity_b=np.zeros((T, 3)),
-                           foot_contacts=np.ones((T, 2)), end_effector_positions=rep(ref.end_effector_positions),
-                           name=f"{ref.name}:settle")
+    policy: Path | None = option(None, f"policy checkpoint (default {DEFAULT_POLICY})")
+    controller: str = option("auto", "policy: the checkpoint; pd: PD playback of the reference (baseline); auto: "
+                             "the policy if its checkpoint exists", choices=("auto", "policy", "pd"))
+    mode: str = option("lockstep", "the bridge's clock mode: sets the QoS of /g1/state and /g1/joint_targets",
+                       choices=CLOCK_MODES)
+    idle_hold: bool = option(True, "realtime: between trials, answer every state (after a trial: the policy on its "
+                             "last frame held still for 3 s, then a PD hold of the last target)")
+    stats_out: Path | None = option(None, "write every trial's outcome and latency (JSON) at exit")
+    fault_at_tick: int = option(-1, "tests only: raise inside the state callback at this tick", lo=-1, hi=10**9)
+    rt_priority: str = option("off", "realtime: SCHED_FIFO priority of the control threads ('off' by default: "
+                              "measured worse, the executor threads then fight for the GIL at FIFO priority; "
+                              "'auto' = 20)", dynamic=True)
+    nice: int = option(-5, "realtime without rt_priority: nice value of the control threads (negative needs "
+                       "privileges; refused -> normal priority)", lo=-20, hi=19)
+    cpus: list[int] = option([], "pin the tracker process to these CPUs (empty: no pinning)")
+    control_period: float = option(CONTROL_PERIOD_S, "s, the watchdog's period and the stale-state unit", lo=0.001, hi=1.0)
+    stale_periods: int = option(3, "control periods without state before the damped hold", lo=1, hi=1000)
+    stale_abort_s: float = option(5.0, "end the trial after this long without state (a lost DDS sample is re-sent "
+                                  "at the next reliable heartbeat, ~3 s)", lo=0.01, hi=600.0)
+    max_wall_factor: float = option(20.0, "abort after this x reference duration of wall time", lo=1.0, hi=1e4)
 
 
 class TrackerNode(Node):
     IDLE_SETTLE_S = 3.0
 
-    def __init__(self, args: argparse.Namespace):
+    def __init__(self):
         super().__init__("tracker_node")
-        self.args = args
+        args = self.args = declare_options(self, TrackerOptions)
         path = args.policy if args.policy else repo_root() / DEFAULT_POLICY
         use = None if args.controller == "pd" else (path if Path(path).is_file() else None)
         if args.controller == "policy" and use is None:
-            raise SystemExit(f"--controller policy: no checkpoint at {path}")
+            raise SystemExit(f"controller:=policy: no checkpoint at {path}")
         self.controller = TrackingController.from_checkpoint(use)
         if self.controller.policy is None and args.controller != "pd":
             self.get_logger().warning(f"no policy at {path}: tracking by PD playback of the reference "
@@ -250,7 +180,7 @@ class TrackerNode(Node):
             self.gc_pauses.pauses.clear()
             self.last_state_wall = time.monotonic()
             self.stale_reported = False
-        self.get_logger().info(f"tracking '{ref.name}' ({ref.duration:.1f} s) from frame {req.start_frame}")
+        self.get_logger().info(f"tracking '{ref.reference_id}' ({ref.duration:.1f} s) from frame {req.start_frame}")
         deadline = time.monotonic() + self.args.max_wall_factor * max(ref.duration, 1.0) + 30.0
         while not trial.done.wait(0.1):
             if goal_handle.is_cancel_requested:
@@ -275,7 +205,7 @@ class TrackerNode(Node):
             goal_handle.abort()
         lat = {**self.latency.summary(), "gc": self.gc_pauses.summary()}
         self.gc_pauses.pauses.clear()
-        self.trials.append({"reference": ref.name, "success": trial.success, "reason": trial.reason,
+        self.trials.append({"reference": ref.reference_id, "success": trial.success, "reason": trial.reason,
                             "tracking_error": trial.error, "ticks": trial.frames_tracked,
                             "ignored_states": trial.ignored_states, "latency": lat})
         self.get_logger().info(f"trial ended: {trial.reason}, error {trial.error:.4f}, {trial.frames_tracked} ticks; "
@@ -385,7 +315,7 @@ class TrackerNode(Node):
         trial.frame, trial.progress, trial.error = res.frame, res.progress, res.tracking_error
         if trial.frames_tracked == self.args.fault_at_tick:
             # fault injection for the tests: the error a negative frame index once raised in TrackingStatus
-            raise OverflowError("can't convert negative value to unsigned int (injected by --fault-at-tick)")
+            raise OverflowError("can't convert negative value to unsigned int (injected by fault_at_tick)")
         if res.command is not None and not res.done:
             t_step = time.monotonic()
             cpu_step = time.thread_time() - self._locked_cpu
@@ -422,7 +352,7 @@ class TrackerNode(Node):
         if self._idle_from is None:
             self._idle_from = (t, c.last_target.copy() if c.last_target is not None else None)
             if c.policy is not None and getattr(c, "ref", None) is not None and c.last_target is not None:
-                c.start(static_reference(c.ref, self.IDLE_SETTLE_S + 1.0), t)
+                c.start(c.ref.held_last_frame(self.IDLE_SETTLE_S + 1.0), t)
                 self._settling = True
             else:
                 self._settling = False
@@ -463,7 +393,7 @@ class TrackerNode(Node):
 
     def _publish_status(self, mode: Mode, trial: Trial, message: str) -> None:
         fb = self._feedback(trial)  # the same clipped values as the action feedback
-        s = TrackingStatus(mode=int(mode), reference_id=trial.ref.name, frame=fb.frame, progress=fb.progress,
+        s = TrackingStatus(mode=int(mode), reference_id=trial.ref.reference_id, frame=fb.frame, progress=fb.progress,
                            tracking_error=fb.tracking_error, message=message)
         s.header.stamp = self._stamp(trial.sim_t)
         self.pub_status.publish(s)
@@ -492,79 +422,38 @@ class TrackerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="tracker_node", description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", type=Path, default=None, help=f"checkpoint (default {DEFAULT_POLICY})")
-    ap.add_argument("--controller", choices=("auto", "policy", "pd"), default="auto",
-                    help="policy: the checkpoint; pd: PD playback of the reference (baseline); auto: policy if present")
-    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
-                    help="the bridge's clock mode: sets the QoS of /g1/state and /g1/joint_targets")
-    ap.add_argument("--idle-hold", action=argparse.BooleanOptionalAction, default=True,
-                    help="realtime: between trials, answer every state (after a trial: the policy on its last frame "
-                         "held still for 3 s, then a PD hold of the last target)")
-    ap.add_argument("--stats-out", type=Path, default=None, help="write every trial's outcome and latency (JSON) at exit")
-    ap.add_argument("--fault-at-tick", type=int, default=-1, help=argparse.SUPPRESS)  # tests: raise in a callback
-    ap.add_argument("--rt-priority", type=parse_priority, default=None,
-                    help="realtime: SCHED_FIFO priority of the control threads (default off: measured worse, the "
-                         "executor's threads then fight for the GIL at FIFO priority; 'auto' = 20; "
-                         "falls back to nice -5, then normal priority: styleg1_bringup.realtime)")
-    ap.add_argument("--nice", type=int, default=-5, help="realtime without --rt-priority: nice value of the "
-                    "control threads (negative needs privileges; refused -> normal priority)")
-    ap.add_argument("--cpus", type=int, nargs="*", default=None, help="pin the tracker process to these CPUs")
-    ap.add_argument("--control-period", type=float, default=0.02)
-    ap.add_argument("--stale-periods", type=int, default=3)
-    ap.add_argument("--stale-abort-s", type=float, default=5.0,
-                    help="end the trial after this long without state (a lost DDS sample is re-sent at the next "
-                         "reliable heartbeat, ~3 s; the damped hold starts after --stale-periods)")
-    ap.add_argument("--max-wall-factor", type=float, default=20.0, help="abort after this x reference duration of wall time")
-    args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
-    import torch
+    def build(_args) -> Spin:
+        import torch
 
-    # One intra-op thread: a batch-1 MLP gains nothing from more, and OpenMP workers spin-waiting after each
-    # call starve the bridge and the DDS threads on a small machine (seen as 0.1-1.9 s lockstep stalls).
-    torch.set_num_threads(1)
-    notes = []
-    if args.mode == "realtime":
-        notes = prepare_process(args.cpus)
-        # the executor threads inherit the main thread's scheduling when they are created after this
-        if args.rt_priority is not None:
-            notes.append(f"control threads: {raise_thread_priority(args.rt_priority)}")
-        else:
-            notes.append(f"control threads: {lower_nice(args.nice)}")
-    rclpy.init()
-    node = TrackerNode(args)
-    if args.mode == "realtime":
-        notes.append(freeze_heap())
-    if notes:
-        node.get_logger().info("process placement: " + "; ".join(notes))
-    ex = MultiThreadedExecutor(num_threads=3)
-    ex.add_node(node)
-    ex_control = SingleThreadedExecutor()
-    ex_control.add_node(node.control_node)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    print(f"{READY_LINE} tracker_node pid={os.getpid()}", flush=True)
-    spin = threading.Thread(target=ex.spin, daemon=True, name="action-executor")
-    spin.start()
-    spin_control = threading.Thread(target=ex_control.spin, daemon=True, name="control-executor")
-    spin_control.start()
-    while not stop.is_set() and rclpy.ok():
-        stop.wait(0.1)
-    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
-    with node.lock:
-        if node.trial is not None:
-            node.trial.done.set()
-    if args.stats_out:
-        args.stats_out.parent.mkdir(parents=True, exist_ok=True)
-        args.stats_out.write_text(json.dumps({"mode": args.mode, "trials": node.trials, "idle_ticks": node.idle_ticks},
-                                             indent=2))
-    ex_control.shutdown(timeout_sec=2.0)
-    ex.shutdown(timeout_sec=2.0)
-    node.control_node.destroy_node()
-    node.destroy_node()
-    if rclpy.ok():
-        rclpy.shutdown()
-    return 0
+        # One intra-op thread: a batch-1 MLP gains nothing from more, and OpenMP workers spin-waiting after
+        # each call starve the bridge and the DDS threads on a small machine (seen as 0.1-1.9 s lockstep stalls).
+        torch.set_num_threads(1)
+        node = TrackerNode()
+        args = node.args
+        notes = []
+        if args.mode == "realtime":
+            notes = prepare_process(args.cpus or None)
+            # every thread so far (DDS) and the executor threads created after this get the placement
+            priority = parse_priority(str(args.rt_priority))
+            if priority is not None:
+                notes.append(f"control threads: {raise_thread_priority(priority)}")
+            else:
+                notes.append(f"control threads: {lower_nice(args.nice)}")
+            notes.append(freeze_heap())
+
+        def on_stop() -> int:
+            with node.lock:
+                if node.trial is not None:
+                    node.trial.done.set()
+            if args.stats_out:
+                args.stats_out.parent.mkdir(parents=True, exist_ok=True)
+                args.stats_out.write_text(json.dumps({"mode": args.mode, "trials": node.trials,
+                                                      "idle_ticks": node.idle_ticks}, indent=2))
+            return 0
+        # the action server on a multi-threaded executor, the control path on its own (see TrackerNode)
+        return Spin([(node, MultiThreadedExecutor(num_threads=3)), (node.control_node, SingleThreadedExecutor())],
+                    on_stop=on_stop, notes=notes)
+    return run_node("tracker_node", build, argv)
 
 
 if __name__ == "__main__":

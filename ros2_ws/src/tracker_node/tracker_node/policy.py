@@ -21,7 +21,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from g1_robot import JOINT_NAMES, NUM_JOINTS, robot_table
+from g1_robot import ACTION_SCALE_RAD, CONTROL_PERIOD_S, JOINT_NAMES, NUM_JOINTS, robot_table
+from styleg1_common.geometry import gravity_in_base_wxyz
 from tracker_node.reference import PREVIEW_FEATURES, PREVIEW_HORIZON_S, PREVIEW_INSTANTS
 
 PROPRIO_FEATURES = 3 + 3 + 3 * NUM_JOINTS
@@ -37,8 +38,8 @@ class PolicyConfig:
     critic_hidden: tuple[int, ...] = (256, 128)
     use_preview: bool = True              # False: the "no preview" ablation (current reference frame only)
     gain_set: str = "stiff"
-    action_scale: float = 0.25            # rad per unit action, residual around the reference
-    control_dt: float = 0.02
+    action_scale: float = ACTION_SCALE_RAD  # rad per unit action, residual around the reference
+    control_dt: float = CONTROL_PERIOD_S
 
     @property
     def proprio_dim(self) -> int:
@@ -133,22 +134,19 @@ class TrackerPolicy(nn.Module):
         return self.actor_mean(torch.as_tensor(obs, dtype=torch.float32)).numpy()
 
 
+def action_to_target(q_ref_next: np.ndarray, action: np.ndarray | None, cfg: "PolicyConfig") -> np.ndarray:
+    """The one action -> joint-target rule (node and training env): the reference's joints one control
+    period ahead plus the scaled residual, clamped to the joint limits. ``action`` None: PD playback."""
+    target = q_ref_next if action is None else q_ref_next + cfg.action_scale * action
+    return robot_table().clamp(target)
+
+
 # ---------------------------------------------------------------------------------------------------
 # Observation assembly (numpy, batched over environments). One implementation for env and node.
 # ---------------------------------------------------------------------------------------------------
-def gravity_in_base(quat_wxyz: np.ndarray) -> np.ndarray:
-    """(N,4) base orientation (w,x,y,z) -> (N,3) unit gravity vector expressed in the base frame."""
-    w, x, y, z = quat_wxyz[:, 0], quat_wxyz[:, 1], quat_wxyz[:, 2], quat_wxyz[:, 3]
-    # third row of R^T times (0,0,-1): R^T g
-    gx = -2 * (x * z - w * y)
-    gy = -2 * (y * z + w * x)
-    gz = -(1 - 2 * (x * x + y * y))
-    return np.stack([gx, gy, gz], axis=-1)
-
-
 def proprio_frame(quat_wxyz: np.ndarray, ang_vel_b: np.ndarray, q: np.ndarray, dq: np.ndarray,
                   prev_action: np.ndarray, default_pose: np.ndarray) -> np.ndarray:
-    return np.concatenate([gravity_in_base(quat_wxyz), ang_vel_b, q - default_pose, dq * 0.1, prev_action], axis=-1)
+    return np.concatenate([gravity_in_base_wxyz(quat_wxyz), ang_vel_b, q - default_pose, dq * 0.1, prev_action], axis=-1)
 
 
 class ProprioHistory:

@@ -19,7 +19,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as Fn
 
-from ..motion.features import FEATURE_DIM
+from human_motion.features import FEATURE_DIM
 from .common import config_from_dict, masked_mean
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn as nn
 
-from ..motion.features import FEATURE_DIM
+from human_motion.features import FEATURE_DIM
 from .common import config_from_dict, sinusoidal_table
 
 

@@ -2,12 +2,12 @@
 
 From Python::
 
-    from style_gen_node.motion.render import load_motion, render_animation, plot_contacts_trajectory
+    from human_motion.render import load_motion, render_animation, plot_contacts_trajectory
     render_animation([content, exemplar, result], "cmp.gif", titles=["content", "exemplar", "result"])
 
 From a shell::
 
-    python -m style_gen_node.motion.render a.bvh [b.npy c.npy] --out x.gif [--plot x.png] [--mp4]
+    python -m human_motion.render a.bvh [b.npy c.npy] --out x.gif [--plot x.png] [--mp4]
 
 Inputs: a BVH (any mapped skeleton, read with :func:`bvh.load_bvh_smpl22`), or a ``.npy``
 holding SMPL-22 joints ``(T, 22, 3)`` (generator frame: y up, metres) or 263-dim features

@@ -28,6 +28,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from styleg1_common.geometry import quat_between, quat_conj, quat_mul, quat_rotate, quat_to_cont6d_wxyz
+
 from .skeleton import (
     FACE_JOINTS,
     FOOT_LEFT,
@@ -55,50 +57,6 @@ BLOCKS: dict[str, slice] = {
     "vel": VEL_SLICE,
     "contact": CONTACT_SLICE,
 }
-
-
-# ----------------------------------------------------------------------------- numpy quaternions
-# (w, x, y, z), Hamilton product; kept private because only the feature code needs them.
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def _qinv(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    qv = q[..., 1:]
-    uv = np.cross(qv, v)
-    uuv = np.cross(qv, uv)
-    return v + 2.0 * (q[..., :1] * uv + uuv)
-
-
-def _qbetween(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Shortest-arc rotation taking direction u onto direction v."""
-    axis = np.cross(u, v)
-    w = np.sqrt((u ** 2).sum(-1) * (v ** 2).sum(-1)) + (u * v).sum(-1)
-    q = np.concatenate([w[..., None], axis], axis=-1)
-    return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), 1e-12)
-
-
-def _quat_to_cont6d(q: np.ndarray) -> np.ndarray:
-    """First two columns of the rotation matrix, concatenated (HumanML3D's 6-D layout)."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    col0 = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
-    col1 = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], axis=-1)
-    return np.concatenate([col0, col1], axis=-1)
 
 
 def _normalize(v: np.ndarray) -> np.ndarray:
@@ -145,7 +103,7 @@ def naive_ik(joints: np.ndarray, smooth_sigma: float = 20.0, identity_first_fram
     if smooth_sigma > 0:
         fwd = gaussian_smooth(fwd, smooth_sigma)
     fwd = _normalize(fwd)
-    root = _qbetween(fwd, np.broadcast_to([0.0, 0.0, 1.0], fwd.shape)).copy()
+    root = quat_between(fwd, np.broadcast_to([0.0, 0.0, 1.0], fwd.shape)).copy()
     if identity_first_frame:
         root[0] = [1.0, 0.0, 0.0, 0.0]
     quats = np.zeros(joints.shape[:-1] + (4,))
@@ -155,9 +113,9 @@ def naive_ik(joints: np.ndarray, smooth_sigma: float = 20.0, identity_first_fram
         for parent, child in zip(chain[:-1], chain[1:]):
             u = np.broadcast_to(RAW_OFFSETS[child], fwd.shape)
             v = _normalize(joints[:, child] - joints[:, parent])
-            loc = _qmul(_qinv(acc), _qbetween(u, v))
+            loc = quat_mul(quat_conj(acc), quat_between(u, v))
             quats[:, child] = loc
-            acc = _qmul(acc, loc)
+            acc = quat_mul(acc, loc)
     return quats
 
 
@@ -193,8 +151,8 @@ def canonicalize(joints: np.ndarray, target_offsets: np.ndarray | None = None) -
     pos[..., 1] -= pos[..., 1].min()
     pos = pos - pos[0, 0] * np.array([1.0, 0.0, 1.0])
     fwd0 = _normalize(_facing_forward(pos[0], reference_quirk=False))
-    q0 = _qbetween(fwd0, np.array([0.0, 0.0, 1.0]))
-    return _qrot(np.broadcast_to(q0, pos.shape[:-1] + (4,)), pos)
+    q0 = quat_between(fwd0, np.array([0.0, 0.0, 1.0]))
+    return quat_rotate(np.broadcast_to(q0, pos.shape[:-1] + (4,)), pos)
 
 
 def foot_contacts(positions: np.ndarray, threshold: float = 0.002) -> np.ndarray:
@@ -223,18 +181,18 @@ def extract_features(
     contacts = foot_contacts(pos, contact_threshold)
 
     quats = naive_ik(pos, smooth_sigma)
-    rot6d = _quat_to_cont6d(quats)
+    rot6d = quat_to_cont6d_wxyz(quats)
     r_rot = quats[:, 0]
-    root_vel = _qrot(r_rot[1:], pos[1:, 0] - pos[:-1, 0])
-    r_vel = _qmul(r_rot[1:], _qinv(r_rot[:-1]))
+    root_vel = quat_rotate(r_rot[1:], pos[1:, 0] - pos[:-1, 0])
+    r_vel = quat_mul(r_rot[1:], quat_conj(r_rot[:-1]))
     yaw_vel = np.arcsin(np.clip(r_vel[:, 2:3], -1.0, 1.0))
 
     local = pos.copy()
     local[..., 0] -= local[:, :1, 0]
     local[..., 2] -= local[:, :1, 2]
-    local = _qrot(np.broadcast_to(r_rot[:, None], local.shape[:-1] + (4,)), local)
+    local = quat_rotate(np.broadcast_to(r_rot[:, None], local.shape[:-1] + (4,)), local)
 
-    vel = _qrot(np.broadcast_to(r_rot[:-1, None], pos[1:].shape[:-1] + (4,)), pos[1:] - pos[:-1])
+    vel = quat_rotate(np.broadcast_to(r_rot[:-1, None], pos[1:].shape[:-1] + (4,)), pos[1:] - pos[:-1])
     T1 = len(pos) - 1
     return np.concatenate(
         [

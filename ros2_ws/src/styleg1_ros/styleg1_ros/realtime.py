@@ -36,6 +36,18 @@ def parse_priority(text: str) -> int | None:
     return v
 
 
+def process_threads() -> list[int]:
+    """Thread ids of this process (Linux: /proc/self/task; elsewhere just the calling thread, 0).
+
+    Affinity and nice are per thread on Linux, and the node is built (DDS threads started) before its
+    options are known, so placement is applied to every thread that exists; threads created later inherit
+    it from the thread that creates them."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except (FileNotFoundError, NotADirectoryError, PermissionError, ValueError):
+        return [0]
+
+
 def prepare_process(cpus: list[int] | None = None) -> list[str]:
     """Shorten the GIL switch interval and (optionally) pin the process; returns what was done."""
     notes = []
@@ -43,7 +55,8 @@ def prepare_process(cpus: list[int] | None = None) -> list[str]:
     notes.append(f"GIL switch interval {GIL_SWITCH_INTERVAL_S * 1e3:.1f} ms")
     if cpus:
         try:
-            os.sched_setaffinity(0, set(cpus))
+            for tid in process_threads():
+                os.sched_setaffinity(tid, set(cpus))
             notes.append(f"pinned to CPUs {sorted(cpus)}")
         except (AttributeError, OSError, ValueError) as e:
             notes.append(f"CPU affinity {cpus} refused ({e})")
@@ -71,11 +84,12 @@ def raise_thread_priority(priority: int | None, nice_fallback: int = -5) -> str:
 
 
 def lower_nice(value: int = -5) -> str:
-    """Nice value for the calling thread and the threads it creates afterwards (Linux: per thread)."""
+    """Nice value for every thread of the process and the threads created afterwards (Linux: per thread)."""
     if value == 0:
         return "nice unchanged"
     try:
-        os.setpriority(os.PRIO_PROCESS, 0, value)
+        for tid in process_threads():
+            os.setpriority(os.PRIO_PROCESS, tid, value)
         return f"nice {value}"
     except (AttributeError, OSError, PermissionError) as e:
         return f"nice {value} refused ({e})"

@@ -1,0 +1,26 @@
+# ROS 2 parameters for the StyleG1 nodes (sections by node name). Give it to one node with
+#   python -m tracker_node.node --ros-args --params-file docs/params.example.yaml
+# or to every node of the main job with
+#   python -m styleg1_bringup.demo --params-file docs/params.example.yaml
+# `ros2 param describe <node> <name>` (or the dataclasses GenOptions, BridgeOptions, TrackerOptions) list
+# every option with its range. These values are the defaults.
+g1_sim_bridge:
+  ros__parameters:
+    pd_rate: 1000.0
+    control_period: 0.02
+    gain_set: stiff
+    randomize_seed: -1
+tracker_node:
+  ros__parameters:
+    controller: auto
+    idle_hold: true
+    stale_periods: 3
+    stale_abort_s: 5.0
+    max_wall_factor: 20.0
+style_gen_node:
+  ros__parameters:
+    denoiser: denoiser.pt
+    max_guidance: 5.0
+    max_steps: 1000
+    queue_depth: 100
+    threads: 1

@@ -1,0 +1,25 @@
+"""Where the repository and the shared motion data are, found once for every package."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def repo_root() -> Path:
+    """The StyleG1 checkout: ``$STYLEG1_ROOT`` if set (scripts/env.sh sets it), else the first parent of this
+    file holding ``ros2_ws/`` and a ``Makefile`` (works from the sources and from a colcon install)."""
+    env = os.environ.get("STYLEG1_ROOT")
+    if env:
+        return Path(env)
+    for parent in Path(__file__).resolve().parents:
+        if (parent / "ros2_ws").is_dir() and (parent / "Makefile").is_file():
+            return parent
+    raise FileNotFoundError("cannot locate the StyleG1 checkout; set STYLEG1_ROOT")
+
+
+def data_root() -> Path:
+    """The motion-capture data: ``STYLEG1_DATA`` if set, else ``../shared/data`` beside the repository."""
+    env = os.environ.get("STYLEG1_DATA")
+    if env:
+        return Path(env)
+    return repo_root().parent / "shared" / "data"
