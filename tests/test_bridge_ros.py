@@ -15,7 +15,7 @@ from styleg1_ros.params import ros_params
 from styleg1_ros.interfaces import BRIDGE_TOPICS, TOPICS
 from styleg1_bringup.recorder import MATCHED_LINE
 from styleg1_bringup.trial import run_stand_trial
-from ros_client import Client
+from styleg1_bringup.client import GraphClient as Client
 
 pytestmark = pytest.mark.ros
 
@@ -140,7 +140,7 @@ def commanding_client():
     c.states = []
     c.node.create_subscription(RobotState, "/g1/state", c.states.append, TOPICS["/g1/state"].qos())
     pub = c.node.create_publisher(JointTargets, "/g1/joint_targets", TOPICS["/g1/joint_targets"].qos())
-    if not c.spin_until(lambda: len(c.states) > 0 and pub.get_subscription_count() > 0, 20):
+    if not c.wait_until(lambda: len(c.states) > 0 and pub.get_subscription_count() > 0, 20):
         c.close()
         raise AssertionError("the bridge's state / target topics never matched")
     return c, pub
@@ -171,7 +171,7 @@ def test_bad_input_is_refused_and_the_bridge_keeps_serving(bridge_graph):
         log = bridge_graph.nodes["g1_sim_bridge"]
         for seq, text in ((1, "12 entries, expected 29"), (2, "NaN"), (3, "unknown G1 joint names")):
             assert log.wait_for(f"[ERROR]", 10)
-            assert c.spin_until(lambda: any(f"seq {seq}" in l and text in l for l in log.lines), 10), log.tail()
+            assert c.wait_until(lambda: any(f"seq {seq}" in l and text in l for l in log.lines), 10), log.tail()
 
         req = ResetSim.Request(mode=ResetSim.Request.MODE_POSE)
         req.root_pose.position.z = 0.8
@@ -193,7 +193,7 @@ def test_bad_input_is_refused_and_the_bridge_keeps_serving(bridge_graph):
         assert log.alive
         steps_before = max(s.sim_step for s in c.states)
         pub.publish(JointTargets(sequence=10, joint_names=list(JOINT_NAMES), positions=[0.0] * NUM_JOINTS))
-        assert c.spin_until(lambda: any(s.last_target_sequence == 10 for s in c.states), 10)
+        assert c.wait_until(lambda: any(s.last_target_sequence == 10 for s in c.states), 10)
         assert max(s.sim_step for s in c.states) == steps_before + 20
         res = c.call(ResetSim, "/g1/reset", ResetSim.Request(mode=ResetSim.Request.MODE_DEFAULT, randomize=True, seed=3))
         assert res.success, res.message
@@ -216,18 +216,18 @@ def test_lockstep_steps_only_on_the_answer_to_the_latest_state(bridge_graph):
             pub.publish(m)
 
         send(9, c.states[-1].header.stamp)  # at t = 0 (a zero stamp reads as unstamped): one period
-        assert c.spin_until(lambda: any(s.last_target_sequence == 9 for s in c.states), 10)
+        assert c.wait_until(lambda: any(s.last_target_sequence == 9 for s in c.states), 10)
         first = max(c.states, key=lambda s: s.sim_step)
         send(1, first.header.stamp)  # answers the latest state: one period
-        assert c.spin_until(lambda: any(s.last_target_sequence == 1 for s in c.states), 10)
+        assert c.wait_until(lambda: any(s.last_target_sequence == 1 for s in c.states), 10)
         after1 = max(s.sim_step for s in c.states)
         assert after1 == first.sim_step + 20
         send(2, first.header.stamp)  # answers the state before: targets only, no step, no new state
-        c.spin_until(lambda: False, 1.0)
+        c.wait_until(lambda: False, 1.0)
         assert max(s.sim_step for s in c.states) == after1
         latest = max(c.states, key=lambda s: s.sim_step)
         send(3, latest.header.stamp)  # answers the latest again: steps, and the state echoes sequence 3
-        assert c.spin_until(lambda: any(s.last_target_sequence == 3 for s in c.states), 10)
+        assert c.wait_until(lambda: any(s.last_target_sequence == 3 for s in c.states), 10)
         assert max(s.sim_step for s in c.states) == after1 + 20
     finally:
         c.close()

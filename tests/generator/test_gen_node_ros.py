@@ -9,7 +9,7 @@ import pytest
 from styleg1_bringup.graph import Graph, python_module
 from styleg1_ros.params import ros_params
 from styleg1_ros.interfaces import TOPICS
-from ros_client import Client as RosClient
+from styleg1_bringup.client import GraphClient as RosClient
 
 pytestmark = pytest.mark.ros
 
@@ -37,7 +37,7 @@ class Client(RosClient):
 
     def call(self, timeout=30.0, **kw):
         fut = self.send(**kw)
-        assert self.spin_until(fut.done, timeout), "/style_gen/generate did not answer"
+        assert self.wait_until(fut.done, timeout), "/style_gen/generate did not answer"
         return fut.result()
 
 
@@ -73,7 +73,7 @@ def test_node_generates_refuses_bad_input_and_queues_concurrent_requests(tiny_di
             assert m.feature_dim == 263 and len(m.features) == 60 * 263
             assert m.content == "walk" and m.style == "proud" and m.seed == 1
             assert m.guidance_scale == pytest.approx(1.5) and r.generation_time_s > 0
-            assert c.spin_until(lambda: len(c.motions) >= 1, 10), "nothing published on /style_gen/motion"
+            assert c.wait_until(lambda: len(c.motions) >= 1, 10), "nothing published on /style_gen/motion"
 
             for kw, text in ((dict(content="nope", style="proud"), "unknown content id"),
                              (dict(content="walk", style="proud", guidance_scale=float("nan")), "guidance_scale is nan"),
@@ -90,12 +90,12 @@ def test_node_generates_refuses_bad_input_and_queues_concurrent_requests(tiny_di
             # concurrent requests are queued, not dropped
             futs = [c.send(content="walk", style="proud", guidance_scale=1.0, seed=10 + i, steps=20,
                            duration_s=1.0 + 0.5 * i) for i in range(8)]
-            assert c.spin_until(lambda: all(f.done() for f in futs), 60), \
+            assert c.wait_until(lambda: all(f.done() for f in futs), 60), \
                 f"{sum(f.done() for f in futs)}/8 concurrent requests answered"
             for i, f in enumerate(futs):
                 res = f.result()
                 assert res.success, res.message
                 assert res.motion.num_frames == 20 + 10 * i and res.motion.seed == 10 + i
-            assert c.spin_until(lambda: len(c.motions) >= 10, 10), len(c.motions)
+            assert c.wait_until(lambda: len(c.motions) >= 10, 10), len(c.motions)
         finally:
             c.close()

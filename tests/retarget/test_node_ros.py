@@ -9,7 +9,7 @@ import pytest
 from g1_robot import JOINT_NAMES
 from styleg1_bringup.graph import Graph, python_module
 from styleg1_ros.interfaces import TOPICS
-from ros_client import Client
+from styleg1_bringup.client import GraphClient as Client
 
 pytestmark = pytest.mark.ros
 
@@ -39,12 +39,12 @@ def test_motion_over_dds_is_retargeted_and_a_late_subscriber_gets_the_reference(
     try:
         spec = TOPICS["/style_gen/motion"]
         pub = pub_client.node.create_publisher(HumanMotion, spec.name, spec.qos())
-        assert pub_client.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), "retarget_node not subscribed"
+        assert pub_client.wait_until(lambda: pub.get_subscription_count() > 0, 20.0), "retarget_node not subscribed"
         pub.publish(_motion(clip))
         # the reference is published before anybody listens on /reference (the node logs it)
         proc = node_graph.nodes["retarget_node"]
         published = lambda: any("published on /reference" in ln for ln in proc.lines)  # noqa: E731
-        assert pub_client.spin_until(published, 30.0), proc.tail()
+        assert pub_client.wait_until(published, 30.0), proc.tail()
     finally:
         pub_client.close()
 
@@ -52,7 +52,7 @@ def test_motion_over_dds_is_retargeted_and_a_late_subscriber_gets_the_reference(
     try:
         got: list = []
         late.node.create_subscription(RobotReference, "/reference", got.append, TOPICS["/reference"].qos())
-        assert late.spin_until(lambda: bool(got), 20.0), "late subscriber did not receive the latched reference"
+        assert late.wait_until(lambda: bool(got), 20.0), "late subscriber did not receive the latched reference"
         ref = got[-1]
         assert ref.source_motion_id == "dds-walk"
         assert list(ref.joint_names) == list(JOINT_NAMES)

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from styleg1_bringup.client import GraphClient
 from styleg1_bringup.graph import Graph, python_module
 from styleg1_ros.params import ros_params
 from training.tracker.synthetic import synthetic_reference
@@ -16,33 +17,22 @@ from training.tracker.synthetic import synthetic_reference
 pytestmark = pytest.mark.ros
 
 
-class ActionClient:
+class ActionClient(GraphClient):
+    """The graph client plus the raw goal handle (the tests look at acceptance and at aborted results)."""
+
     def __init__(self):
-        import rclpy
         from rclpy.action import ActionClient as RclActionClient
-        from rclpy.executors import SingleThreadedExecutor
         from style_msgs.action import TrackReference
         from style_msgs.msg import TrackingStatus
 
         from styleg1_ros.interfaces import TOPICS
 
-        self.rclpy, self.TrackReference = rclpy, TrackReference
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("test_tracker_client", context=self.ctx)
+        super().__init__("test_tracker_client")
+        self.TrackReference = TrackReference
         self.client = RclActionClient(self.node, TrackReference, "/tracker/track")
         self.status: list[tuple[float, object]] = []
         self.node.create_subscription(TrackingStatus, "/tracker/status",
                                       lambda m: self.status.append((time.monotonic(), m)), TOPICS["/tracker/status"].qos())
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._spin, daemon=True)
-        self._t.start()
-
-    def _spin(self):
-        while not self._stop.is_set():
-            self.ex.spin_once(timeout_sec=0.02)
 
     def track(self, ref_msg, timeout=120.0, reset=True):
         assert self.client.wait_for_server(timeout_sec=30.0)
@@ -64,12 +54,6 @@ class ActionClient:
             time.sleep(0.05)
         assert rfut.done(), "no result"
         return rfut.result().result
-
-    def close(self):
-        self._stop.set()
-        self._t.join(2)
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.ctx)
 
 
 @pytest.fixture()

@@ -1,7 +1,8 @@
 """A blocking client for the StyleG1 graph (services and the tracking action), in its own rclpy context.
 
-Used by the main job, the evaluation harness and the tests, so that each does not grow its own copy of
-"wait for the server, send, spin until done".
+Used by the main job, the evaluation harness and the tests (the one client helper: tests create their own
+publishers and subscriptions on ``client.node`` and wait with ``wait_until``), so that none grows its own
+copy of "wait for the server, send, spin until done". Its executor spins in a thread of its own.
 """
 from __future__ import annotations
 
@@ -51,6 +52,16 @@ class GraphClient:
     def _run(self) -> None:
         while not self._stop.is_set():
             self.ex.spin_once(timeout_sec=0.02)
+
+    @staticmethod
+    def wait_until(pred: Callable[[], bool], timeout: float = 10.0) -> bool:
+        """True as soon as ``pred()`` holds (callbacks run in the client's own thread), False on timeout."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            time.sleep(0.01)
+        return bool(pred())
 
     @staticmethod
     def _wait(fut, timeout: float, abort: Abort | None = None) -> bool:

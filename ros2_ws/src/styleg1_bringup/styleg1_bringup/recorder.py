@@ -7,20 +7,16 @@ SIGKILLed recorder leaves a bag that `styleg1_bringup.bag.repair_bag` restores.
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import sys
 import threading
 import time
 from pathlib import Path
 
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from styleg1_bringup.bag import BagWriter
-from styleg1_ros.realtime import exit_if_shutdown_hangs
-from styleg1_ros.interfaces import CLOCK_MODES, READY_LINE, STREAM_DEPTH, TOPICS
+from styleg1_ros.interfaces import CLOCK_MODES, STREAM_DEPTH, TOPICS
+from styleg1_ros.run import Spin, run_node
 
 MATCHED_LINE = "STYLEG1_MATCHED"
 
@@ -31,6 +27,7 @@ class Recorder(Node):
         self.bag = BagWriter(out, flush_period=flush_period)
         self.topics = topics
         self.lock = threading.Lock()
+        self.closed = False  # the executor may still deliver a message while the process stops
         self.received: set[str] = set()
         for name in topics:
             spec = TOPICS[name]
@@ -43,6 +40,8 @@ class Recorder(Node):
     def _make_cb(self, topic: str):
         def cb(data: bytes) -> None:
             with self.lock:
+                if self.closed:
+                    return
                 self.bag.write(topic, time.time_ns(), data)
                 self.received.add(topic)
         return cb
@@ -53,6 +52,7 @@ class Recorder(Node):
 
     def close(self) -> None:
         with self.lock:
+            self.closed = True
             self.bag.close()
 
 
@@ -64,33 +64,30 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"print '{MATCHED_LINE}' once a message arrived on each of these topics")
     ap.add_argument("--flush-period", type=float, default=0.5)
     ap.add_argument("--mode", choices=CLOCK_MODES, default="lockstep", help="the bridge's clock mode (sets the QoS)")
-    args = ap.parse_args(rclpy.utilities.remove_ros_args(sys.argv[1:] if argv is None else argv))
-    unknown = [t for t in args.topics + args.wait_publishers if t not in TOPICS]
-    if unknown:
-        print(f"unknown topics {unknown}; known: {sorted(TOPICS)}", file=sys.stderr)
-        return 2
-    rclpy.init()
-    node = Recorder(args.out, args.topics, args.flush_period, args.mode)
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    print(f"{READY_LINE} trial_recorder pid={os.getpid()} out={args.out}", flush=True)
-    waiting = list(args.wait_publishers)
-    while not stop.is_set() and rclpy.ok():
-        ex.spin_once(timeout_sec=0.05)
-        if waiting:
-            waiting = node.waiting_for(waiting)
-            if not waiting:
-                print(MATCHED_LINE, flush=True)
-    exit_if_shutdown_hangs(20.0)  # closing a long bag takes a moment; a killed recorder's bag is repairable
-    node.close()
-    node.get_logger().info(f"bag closed: {node.bag.count} messages in {args.out}")
-    node.destroy_node()
-    if rclpy.ok():
-        rclpy.shutdown()
-    return 0
+
+    def build(argv_rest: list[str]) -> Spin:
+        args = ap.parse_args(argv_rest)
+        unknown = [t for t in args.topics + args.wait_publishers if t not in TOPICS]
+        if unknown:
+            ap.error(f"unknown topics {unknown}; known: {sorted(TOPICS)}")
+        node = Recorder(args.out, args.topics, args.flush_period, args.mode)
+        waiting = list(args.wait_publishers)
+
+        def tick() -> None:
+            nonlocal waiting
+            if waiting:
+                waiting = node.waiting_for(waiting)
+                if not waiting:
+                    print(MATCHED_LINE, flush=True)
+
+        def on_stop() -> int:
+            node.close()
+            node.get_logger().info(f"bag closed: {node.bag.count} messages in {args.out}")
+            return 0
+        # closing a long bag takes a moment; a killed recorder's bag is repairable
+        return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop, tick=tick, ready_note=f"out={args.out}",
+                    stop_deadline_s=20.0, spin_in_main=True)
+    return run_node("trial_recorder", build, argv)
 
 
 if __name__ == "__main__":

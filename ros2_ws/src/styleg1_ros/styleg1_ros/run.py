@@ -32,6 +32,12 @@ class Spin:
     alive: Callable[[], bool] = lambda: True
     on_stop: Callable[[], int] | None = None
     notes: list[str] = field(default_factory=list)
+    tick: Callable[[], None] | None = None   # called every 50 ms by the main thread (e.g. a recorder's matching)
+    ready_note: str = ""                     # appended to the ready line
+    stop_deadline_s: float = 5.0             # the process exits at most this long after stopping began
+    # spin the (single) executor in the main thread: for callbacks that must run on the thread that built
+    # their resources (the recorder's sqlite bag writer refuses any other thread)
+    spin_in_main: bool = False
 
 
 def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | None = None) -> int:
@@ -56,8 +62,10 @@ def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | No
         spin.nodes[0][0].get_logger().info("process placement: " + "; ".join(spin.notes))
     for node, ex in spin.nodes:
         ex.add_node(node)
+    if spin.spin_in_main and len(spin.nodes) != 1:
+        raise ValueError("spin_in_main needs exactly one (node, executor) pair")
     threads = []
-    for i, (node, ex) in enumerate(spin.nodes):
+    for i, (node, ex) in enumerate([] if spin.spin_in_main else spin.nodes):
         def _spin(ex=ex):
             try:
                 ex.spin()
@@ -66,13 +74,18 @@ def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | No
         t = threading.Thread(target=_spin, daemon=True, name=f"executor-{i}")
         t.start()
         threads.append(t)
-    print(f"{READY_LINE} {name} pid={os.getpid()}", flush=True)
+    print(f"{READY_LINE} {name} pid={os.getpid()}" + (f" {spin.ready_note}" if spin.ready_note else ""), flush=True)
     try:
         while not stop.is_set() and rclpy.ok() and spin.alive():
-            stop.wait(0.05)
-    except KeyboardInterrupt:
+            if spin.spin_in_main:
+                spin.nodes[0][1].spin_once(timeout_sec=0.05)
+            else:
+                stop.wait(0.05)
+            if spin.tick is not None:
+                spin.tick()
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    exit_if_shutdown_hangs()  # stopping from here on: never linger past the deadline
+    exit_if_shutdown_hangs(spin.stop_deadline_s)  # stopping from here on: never linger past the deadline
     code = spin.on_stop() if spin.on_stop is not None else 0
     for node, ex in spin.nodes:
         ex.shutdown(timeout_sec=2.0)

@@ -1,0 +1,47 @@
+"""Node options are declared ROS parameters: set by -p and by a params file, described, range-checked."""
+from __future__ import annotations
+
+import pytest
+
+from styleg1_bringup.client import GraphClient
+from styleg1_bringup.graph import Graph, python_module
+from styleg1_ros.params import ros_params
+
+pytestmark = pytest.mark.ros
+
+
+def test_tracker_options_from_a_params_file_and_the_command_line(tmp_path):
+    from rcl_interfaces.srv import DescribeParameters, GetParameters
+
+    yaml = tmp_path / "params.yaml"
+    yaml.write_text("tracker_node:\n  ros__parameters:\n    stale_periods: 7\n    controller: pd\n")
+    with Graph(tmp_path / "logs") as g:
+        g.start(python_module("tracker_node", "tracker_node.node", "--ros-args", "--params-file", str(yaml),
+                              *ros_params(max_wall_factor=33.0)))
+        c = GraphClient("param_probe")
+        try:
+            got = c.call(GetParameters, "/tracker_node/get_parameters",
+                         GetParameters.Request(names=["stale_periods", "controller", "max_wall_factor", "mode"]))
+            desc = c.call(DescribeParameters, "/tracker_node/describe_parameters",
+                          DescribeParameters.Request(names=["stale_periods"]))
+        finally:
+            c.close()
+        log = g.nodes["tracker_node"]
+        assert log.wait_for("[INFO]", 5)
+    v = got.values
+    assert (v[0].integer_value, v[1].string_value, v[2].double_value, v[3].string_value) == (7, "pd", 33.0, "lockstep")
+    d = desc.descriptors[0]
+    assert d.read_only and "control periods" in d.description
+    assert (d.integer_range[0].from_value, d.integer_range[0].to_value) == (1, 1000)
+    assert "controller 'pd-playback'" in "\n".join(log.lines)  # the node acted on the file's value
+
+
+@pytest.mark.parametrize("params,needle", [
+    ({"stale_periods": 0}, "stale_periods"),          # below its range
+    ({"controller": "mpc"}, "'controller' is 'mpc'"),  # not one of the choices
+])
+def test_a_bad_option_stops_the_node_naming_it(tmp_path, params, needle):
+    with Graph(tmp_path / "logs") as g:
+        with pytest.raises(RuntimeError) as e:
+            g.start(python_module("tracker_node", "tracker_node.node", *ros_params(**params)), wait_ready=60.0)
+    assert needle in str(e.value), str(e.value)
