@@ -66,6 +66,12 @@ def run(threads: int = 1, repeats: int = 7) -> list[tuple[str, float, str]]:
         ("gen_latency_s", lat, f"s (batch 1, median of {repeats}; {desc}; paper 0.24 s on 2x RTX 3080 Ti)"),
         ("gen_latency_s_per_motion_b16", b16, f"s per motion (batch 16; {desc})"),
     ]
+    # the fewer-step DDIM samplers whose quality reports/evaluation/report.md compares with 50 steps
+    for steps in (20, 10):
+        _one(b, 1, T, steps, lam)
+        lat_s = statistics.median(_one(b, 1, T, steps, lam) for _ in range(repeats))
+        rows.append((f"gen_latency_s_{steps}steps", lat_s, f"s (batch 1, median of {repeats}; as gen_latency_s with "
+                     f"{steps} DDIM steps; ratio to 50 steps {lat_s / lat:.2f})"))
     if threads == 1 and len(os.sched_getaffinity(0)) >= 2:
         # the same on both cores of this machine (the node's --threads 2), beside the 1-thread figure
         torch.set_num_threads(2)

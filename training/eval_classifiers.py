@@ -55,6 +55,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--window", type=int, default=60, help="frames at 20 fps (60 = 3 s)")
     p.add_argument("--min-len", type=int, default=40, help="shortest random training window")
     p.add_argument("--stride", type=int, default=30, help="stride of the evaluation windows")
+    p.add_argument("--arch", choices=("conv", "gru"), default="conv",
+                   help="conv: the evaluation network; gru: the second, independent judge (another architecture)")
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--layers", type=int, default=4)
     p.add_argument("--dropout", type=float, default=0.2)
@@ -183,8 +185,8 @@ def main(argv=None) -> dict:
     print(f"  skipped as shorter than 20 frames: {train_ds.skipped + val_ds.skipped + test_ds.skipped}", flush=True)
 
     torch.manual_seed(args.seed)
-    model = E.MotionEvalNet(len(L.STYLES), len(L.CONTENTS), hidden=args.hidden, layers=args.layers,
-                            dropout=args.dropout)
+    model = E.ARCHS[args.arch](len(L.STYLES), len(L.CONTENTS), hidden=args.hidden, layers=args.layers,
+                               dropout=args.dropout)
     # input normalisation from the training windows only
     with torch.no_grad():
         feats = [index.data(c).features for c in train_eval.clips]
@@ -197,7 +199,7 @@ def main(argv=None) -> dict:
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     config = {k: getattr(args, k) for k in ("seed", "samples_per_epoch", "batch", "lr", "weight_decay", "window",
                                             "min_len", "stride", "hidden", "layers", "dropout", "noise",
-                                            "limit_clips")}
+                                            "limit_clips", "arch")}
     state_path = state_dir / "train_state.pt"
     history: list[dict] = []
     start_epoch, best_score, best_epoch, best_state, train_s = 0, -1.0, -1, None, 0.0

@@ -117,3 +117,34 @@ def test_training_script_tiny_and_resumes(tmp_path, shared_data, capsys):
     assert "resumed" in capsys.readouterr().out and m2["epochs_run"] == 2
     model, ck = E.load_eval_net(tmp_path / "out" / "motion_eval_net.pt")
     assert ck["config"]["hidden"] == 16
+
+
+def test_second_judge_is_another_architecture_and_round_trips(tmp_path, shared_data):
+    """The GRU judge trains through the same script and loads through the same loader as the conv net."""
+    from training import eval_classifiers as T
+
+    T.main(["--arch", "gru", "--out", str(tmp_path / "gru"), "--state-dir", str(tmp_path / "state"), "--data",
+            str(shared_data), "--limit-clips", "10", "--samples-per-epoch", "64", "--batch", "32", "--hidden", "16",
+            "--layers", "1", "--epochs", "1"])
+    model, ck = E.load_eval_net(tmp_path / "gru" / "motion_eval_net.pt")
+    assert isinstance(model, E.MotionEvalGRU) and ck["config"]["arch"] == "gru"
+    assert not any(isinstance(m, torch.nn.Conv1d) for m in model.modules())
+    x = torch.randn(3, 60, 263)
+    a, b = model(x), model(x)
+    assert a["style_logits"].shape == (3, len(L.STYLES)) and a["embedding"].shape == (3, 256)
+    torch.testing.assert_close(a["embedding"], b["embedding"])  # eval mode: deterministic
+
+
+def test_judge_table_reports_each_data_set_and_split(shipped, shared_data):
+    """The per-data-set ceiling every SRA is read beside (training/generator/judges.py)."""
+    from training.generator.judges import judge_table, markdown
+
+    model, ck, _ = shipped
+    index = D.MotionIndex.build(shared_data, seed=ck["meta"]["seed"])
+    rows = judge_table(model, index, splits=("test",))
+    by = {r["dataset"]: r for r in rows}
+    assert set(by) == {"dataset-1", "dataset-2"} and all(r["split"] == "test" for r in rows)
+    # dataset-2 has many takes per style: the judge recognises its real test clips; dataset-1 (one take per
+    # style and content) is the weak part, which is why SRA is reported per data set
+    assert by["dataset-2"]["style_accuracy"] >= 0.95 > by["dataset-1"]["style_accuracy"]
+    assert "| dataset-1 | test |" in markdown(rows)

@@ -143,3 +143,29 @@ def masked_smooth_l1(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor) -> to
     e = e.reshape(e.shape[0], e.shape[1], -1).mean(-1)
     m = mask.to(e.dtype)
     return (e * m).sum() / m.sum().clamp_min(1.0)
+
+
+def add_run_args(p, *, state_dir: Path | None, steps: int, batch: int, lr: float, val_every: int,
+                 export_every: int | None = None, state_help: str | None = None) -> None:
+    """The options every generator trainer shares: where to write, data, seed and size, schedule, device,
+    logging and checkpoint periods (each trainer adds its own losses and inputs)."""
+    from .configs import SIZES
+
+    p.add_argument("--out", type=Path, default=Path("models/generator"))
+    p.add_argument("--state-dir", type=Path, default=state_dir, help=state_help)
+    p.add_argument("--data", default=None)
+    p.add_argument("--cache", default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--size", choices=sorted(SIZES), default="default")
+    p.add_argument("--steps", type=int, default=steps)
+    p.add_argument("--batch", type=int, default=batch)
+    p.add_argument("--lr", type=float, default=lr)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--log-every", type=int, default=50)
+    p.add_argument("--save-every", type=int, default=500)
+    p.add_argument("--val-every", type=int, default=val_every)
+    if export_every is not None:
+        p.add_argument("--export-every", type=int, default=export_every,
+                       help="also write the loadable checkpoint (0: only at the end)")
+

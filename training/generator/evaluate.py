@@ -138,14 +138,16 @@ def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
             "contact_fraction": float(np.mean(contact))}
 
 
-def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Action], real_emb: np.ndarray) -> dict:
+def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Action], real_emb: np.ndarray | None) -> dict:
+    """SRA / leakage / CRA by judge ``net``, and FMD against ``real_emb`` (None: FMD not computed)."""
     from human_motion import eval_nets as E
 
     styles, contents = list(ck["styles"]), list(ck["contents"])
     sc = E.generation_scores(net, feats, [styles.index(a.target_style) for a in actions],
                              [styles.index(a.content_style) for a in actions],
                              [contents.index(a.content_label) for a in actions])
-    return {"FMD": E.fmd(sc["embedding"], real_emb), "CRA": sc["CRA"], "SRA": sc["SRA"],
+    return {"FMD": E.fmd(sc["embedding"], real_emb) if real_emb is not None else float("nan"), "CRA": sc["CRA"],
+            "SRA": sc["SRA"],
             "SRA_content_style": sc["SRA_content_style"]}
 
 

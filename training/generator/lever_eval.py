@@ -17,7 +17,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 
 def dataset2_actions(index, n: int, seed: int = 0, split: str = "val"):
@@ -40,6 +39,9 @@ def main(argv=None) -> int:
     ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
     ap.add_argument("--denoiser", type=Path, default=None, help="default: <model-dir>/denoiser.pt")
     ap.add_argument("--eval-net", type=Path, default=Path("models/eval/motion_eval_net.pt"))
+    ap.add_argument("--judge2", type=Path, default=None,
+                    help="a second, independently trained judge (e.g. models/eval/judge_gru/motion_eval_net.pt): "
+                         "SRA / leakage / CRA by it too")
     ap.add_argument("--actions", type=int, default=48)
     ap.add_argument("--guidance", type=float, nargs="*", default=[0.0, 1.0])
     ap.add_argument("--steps", type=int, default=50)
@@ -58,6 +60,7 @@ def main(argv=None) -> int:
     rel = os.path.relpath(den, a.model_dir.resolve())
     bundle = GeneratorBundle.load(a.model_dir, denoiser_file=rel)
     net, ck = E.load_eval_net(a.eval_net)
+    net2, ck2 = E.load_eval_net(a.judge2) if a.judge2 else (None, None)
     # FMD against the dataset-2 clips of another split (default train), so that the real content clips, whose
     # FMD is the reference figure, are not part of the set they are compared with (that gave 42 on val)
     real = [index.data(c).features for c in index.clips(a.fmd_reference) if c.dataset == "dataset-2"
@@ -76,6 +79,11 @@ def main(argv=None) -> int:
         k = kinematic_scores([x["joints"] for x in gen])
         row = {"guidance": g, "SRA": r["SRA"], "leakage": r["SRA_content_style"], "CRA": r["CRA"], "FMD": r["FMD"],
                **k}
+        if net2 is not None:
+            r2 = recognition_scores(net2, ck2, [x["features"] for x in gen], actions, real_emb=None)
+            row.update(SRA_judge2=r2["SRA"], leakage_judge2=r2["SRA_content_style"], CRA_judge2=r2["CRA"])
+            print(f"[lever_eval]   judge 2 ({a.judge2.parent.name}): SRA {100 * r2['SRA']:.1f} % leakage "
+                  f"{100 * r2['SRA_content_style']:.1f} % CRA {100 * r2['CRA']:.1f} %", flush=True)
         rows.append(row)
         print(f"[lever_eval] {den.name} lambda {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
               f"CRA {100 * row['CRA']:.1f} % FMD {row['FMD']:.0f} FSF {row['FSF']:.4f} contact {row['contact_fraction']:.2f}",

@@ -39,21 +39,14 @@ from style_gen_node.pipeline import STYLE_FILE, VAE_FILE, load_checkpoint, remov
 
 from . import common as C
 from . import physics as P
-from .configs import SIZES, VARIANTS, Variant, denoiser_config
+from .configs import VARIANTS, Variant, denoiser_config
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    C.add_run_args(p, state_dir=None, steps=20000, batch=32, lr=1e-4, val_every=1000, export_every=1000,
+                   state_help="default runs/generator/diffusion_<config>")
     p.add_argument("--config", choices=sorted(VARIANTS), default="full")
-    p.add_argument("--out", type=Path, default=Path("models/generator"))
-    p.add_argument("--state-dir", type=Path, default=None, help="default runs/generator/diffusion_<config>")
-    p.add_argument("--data", default=None)
-    p.add_argument("--cache", default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--size", choices=sorted(SIZES), default="default")
-    p.add_argument("--steps", type=int, default=20000)
-    p.add_argument("--batch", type=int, default=32)
-    p.add_argument("--lr", type=float, default=1e-4)
     p.add_argument("--w-contact", type=float, default=None, help="override the config's weight")
     p.add_argument("--w-smooth", type=float, default=None)
     p.add_argument("--physics-weighting", choices=["alpha_bar", "threshold", "none"], default=None)
@@ -67,12 +60,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--pair-prob", type=float, default=0.0,
                    help="share of training items whose content condition comes from the same content in another "
                         "style (the dataset docstring says why); 0 = pure self-reconstruction")
-    p.add_argument("--device", default="auto")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--log-every", type=int, default=50)
-    p.add_argument("--save-every", type=int, default=500)
-    p.add_argument("--val-every", type=int, default=1000)
-    p.add_argument("--export-every", type=int, default=1000, help="also write the loadable checkpoint (0: only at the end)")
     return p.parse_args(argv)
 
 

@@ -18,7 +18,6 @@ import uuid
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import torch
 import torch.nn.functional as Fn
 
@@ -34,23 +33,10 @@ from .configs import SIZES
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--out", type=Path, default=Path("models/generator"))
-    p.add_argument("--state-dir", type=Path, default=Path("runs/generator/style_encoder"))
-    p.add_argument("--data", default=None)
-    p.add_argument("--cache", default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--size", choices=sorted(SIZES), default="default")
-    p.add_argument("--steps", type=int, default=6000)
-    p.add_argument("--batch", type=int, default=64)
-    p.add_argument("--lr", type=float, default=1e-3)
+    C.add_run_args(p, state_dir=Path("runs/generator/style_encoder"), steps=6000, batch=64, lr=1e-3, val_every=500)
     p.add_argument("--temperature", type=float, default=0.1)
     p.add_argument("--w-probe", type=float, default=0.1)
     p.add_argument("--noise", type=float, default=0.02, help="Gaussian noise on normalised features")
-    p.add_argument("--device", default="auto")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--log-every", type=int, default=50)
-    p.add_argument("--save-every", type=int, default=500)
-    p.add_argument("--val-every", type=int, default=500)
     return p.parse_args(argv)
 
 

@@ -31,15 +31,7 @@ from .configs import SIZES
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--out", type=Path, default=Path("models/generator"))
-    p.add_argument("--state-dir", type=Path, default=Path("runs/generator/vae"))
-    p.add_argument("--data", default=None)
-    p.add_argument("--cache", default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--size", choices=sorted(SIZES), default="default")
-    p.add_argument("--steps", type=int, default=20000)
-    p.add_argument("--batch", type=int, default=32)
-    p.add_argument("--lr", type=float, default=2e-4)
+    C.add_run_args(p, state_dir=Path("runs/generator/vae"), steps=20000, batch=32, lr=2e-4, val_every=1000, export_every=0)
     p.add_argument("--min-len", type=int, default=40)
     p.add_argument("--w-rec", type=float, default=1.0)
     p.add_argument("--w-joint", type=float, default=1.0)
@@ -50,12 +42,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--w-contact", type=float, default=0.0,
                    help="the diffusion's contact loss (training/generator/physics.py) on J(reconstruction) against "
                         "the input's stance frames: a decoder that cannot plant a stance foot caps every denoiser's FSF")
-    p.add_argument("--device", default="auto")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--log-every", type=int, default=50)
-    p.add_argument("--save-every", type=int, default=500)
-    p.add_argument("--val-every", type=int, default=1000)
-    p.add_argument("--export-every", type=int, default=0, help="also write the loadable checkpoint (0: only at the end)")
     return p.parse_args(argv)
 
 

@@ -99,6 +99,39 @@ class MotionEvalNet(nn.Module):
         return {"style_logits": self.style_head(h), "content_logits": self.content_head(h), "embedding": emb}
 
 
+class MotionEvalGRU(MotionEvalNet):
+    """The second, independently trained judge: a bidirectional GRU instead of the temporal convolutions.
+
+    Same input (root-relative joints), pooling, embedding and heads as :class:`MotionEvalNet`, so SRA / CRA /
+    FMD are computed identically; a different inductive bias (recurrent, whole-window context rather than a
+    5-frame receptive field per layer), so a style that fools one judge has to fool a different kind of model
+    too to count twice."""
+
+    def __init__(self, n_styles: int, n_contents: int, hidden: int = 128, embed_dim: int = 256,
+                 kernel: int = 5, layers: int = 2, dropout: float = 0.2) -> None:
+        super().__init__(n_styles, n_contents, hidden=hidden, embed_dim=embed_dim, kernel=kernel, layers=2,
+                         dropout=dropout)
+        self.config.update(layers=layers, arch="gru")
+        del self.blocks
+        self.gru = nn.GRU(IN_DIM, hidden, num_layers=layers, batch_first=True, bidirectional=True,
+                          dropout=dropout if layers > 1 else 0.0)
+        self.out = nn.Linear(2 * hidden, embed_dim)
+
+    def encode_joints(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        if mask is None:
+            mask = torch.ones(x.shape[:2], dtype=torch.bool, device=x.device)
+        m = mask[..., None].to(x.dtype)                      # (B, T, 1)
+        h, _ = self.gru(((x - self.in_mean) / self.in_std) * m)
+        h = torch.relu(self.out(h)) * m                       # (B, T, E)
+        n = m.sum(1).clamp(min=1.0)
+        mean = h.sum(1) / n
+        mx = h.masked_fill(m == 0, -1e4).amax(1)
+        return torch.relu(self.proj(torch.cat([mean, mx], dim=-1)))
+
+
+ARCHS = {"conv": MotionEvalNet, "gru": MotionEvalGRU}
+
+
 # ----------------------------------------------------------------------------- checkpoints
 
 def save_eval_net(path: str | Path, model: MotionEvalNet, styles: Sequence[str], contents: Sequence[str],
@@ -117,7 +150,8 @@ def load_eval_net(path: str | Path) -> tuple[MotionEvalNet, dict]:
     ck = torch.load(str(p), map_location="cpu", weights_only=True)
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{p}: not a {CHECKPOINT_FORMAT} checkpoint")
-    model = MotionEvalNet(**ck["config"])
+    cfg = dict(ck["config"])
+    model = ARCHS[cfg.pop("arch", "conv")](**cfg)
     model.load_state_dict(ck["state_dict"])
     model.eval()
     for prm in model.parameters():
