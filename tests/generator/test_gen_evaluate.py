@@ -9,6 +9,8 @@ import pytest
 import torch
 
 from training.generator import evaluate as GE
+from training.generator import protocol as GP
+from training.generator import scores as GS
 
 
 def test_evaluation_tables_are_computed_cached_and_reported(tiny_dir, tmp_path, shared_data):
@@ -28,13 +30,13 @@ def test_evaluation_tables_are_computed_cached_and_reported(tiny_dir, tmp_path, 
     from human_motion import eval_nets as E
 
     net, ck = E.load_eval_net("models/eval/motion_eval_net.pt")
-    actions = [GE.Action(**a) for a in json.loads(next((out / "cache").rglob("actions.json")).read_text())]
+    actions = [GP.Action(**a) for a in json.loads(next((out / "cache").rglob("actions.json")).read_text())]
     cache_dirs = {p.stem: p.parent for p in (out / "cache").rglob("*.npz")}
     for r in rows + sweep:
         z = np.load(cache_dirs[r["name"]] / f"{r['name']}.npz")
         feats = [z[f"f{i}"] for i in range(6)]
         joints = [z[f"j{i}"] for i in range(6)]
-        k = GE.kinematic_scores(joints)
+        k = GS.kinematic_scores(joints)
         for m in ("FSF", "A_pos", "J_pos", "contact_fraction"):
             assert r[m] == pytest.approx(k[m], rel=1e-9), (r["name"], m)
         styles, contents = list(ck["styles"]), list(ck["contents"])
@@ -64,8 +66,8 @@ def test_simulated_success_of_a_real_walk(shared_data, tmp_path):
     index = D.MotionIndex.build(shared_data, seed=0)
     clip = next(c for c in index.clips("test") if c.content == "walk")
     joints = F.recover_from_ric(torch.as_tensor(index.data(clip).features[:100])).numpy()
-    a = GE.Action(clip.key, clip.key, "walk", clip.style, clip.style, 0, 100)
-    other = GE.Action(clip.key, clip.key, "bow", clip.style, clip.style, 0, 100)
+    a = GP.Action(clip.key, clip.key, "walk", clip.style, clip.style, 0, 100)
+    other = GP.Action(clip.key, clip.key, "bow", clip.style, clip.style, 0, 100)
     r = GE.simulate([joints, joints], [a, other], GE.Path("models/tracker/walk_generalist/policy.pt"), 1,
                     tmp_path / "refs", workers=1)
     assert r["sim_motions"] == 1 and r["sim_rollouts"] == 1
@@ -109,7 +111,7 @@ def test_paired_fsf_is_also_compared_where_both_clips_have_contacts(tmp_path):
     b = {"j0": sliding, "j1": hovering}
     np.savez(tmp_path / "a.npz", **a)
     np.savez(tmp_path / "b.npz", **b)
-    p = GE.paired(tmp_path, "a", "b", 2)["FSF"]
+    p = GS.paired(tmp_path, "a", "b", 2)["FSF"]
     assert p["both_defined"] == 1  # action 1: the hovering clip has no contact pair
     assert p["lower_defined"] == 1 and p["mean_a_defined"] < p["mean_b_defined"]
     assert p["lower"] == 1 and p["equal"] == 1  # action 1: both 0

@@ -23,7 +23,8 @@ def scores(shared_data):
     from human_motion.features import joints_from_features
     from style_gen_node.pipeline import GeneratorBundle
     from training.generator import common as C
-    from training.generator.evaluate import generate_set, kinematic_scores, recognition_scores
+    from training.generator.protocol import generate_set
+    from training.generator.scores import kinematic_scores, recognition_scores
     from training.generator.lever_eval import dataset2_actions
 
     torch.set_num_threads(2)

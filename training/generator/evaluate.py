@@ -28,127 +28,13 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
-WALKING = ("walk", "walk-turn-left", "walk-turn-right", "walk-left", "walk-right", "walk-back")
-
-
-@dataclass(frozen=True)
-class Action:
-    content: str        # clip key
-    exemplar: str       # clip key
-    content_label: str
-    content_style: str
-    target_style: str
-    seed: int
-    frames: int
-
-
-def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frames: int = 200,
-                   split: str = "test", dataset: str | None = None) -> list[Action]:
-    """n actions cycling over the split's content clips (shuffled), each with an exemplar of another style;
-    ``dataset`` restricts contents and exemplars to one data set (e.g. "dataset-2")."""
-    rng = np.random.default_rng(seed)
-    clips = [c for c in index.clips(split) if index.data(c).features.shape[0] >= min_frames
-             and (dataset is None or c.dataset == dataset)]
-    if not clips:
-        raise ValueError(f"no {split} clip has {min_frames} frames")
-    by_style: dict[str, list] = {}
-    for c in clips:
-        by_style.setdefault(c.style, []).append(c)
-    order = [clips[i] for i in rng.permutation(len(clips))]
-    out = []
-    for k in range(n):
-        c = order[k % len(order)]
-        styles = sorted(s for s in by_style if s != c.style)
-        s = styles[int(rng.integers(len(styles)))]
-        e = by_style[s][int(rng.integers(len(by_style[s])))]
-        out.append(Action(c.key, e.key, c.content, c.style, s, int(rng.integers(2 ** 31 - 1)),
-                          int(min(index.data(c).features.shape[0], max_frames))))
-    return out
-
-
-def generate_set(bundle, index, actions: list[Action], guidance: float, steps: int) -> list[dict]:
-    """Raw features (T, 263) and joints (T, 22, 3, generator frame) per action; same noise per seed."""
-    import torch
-
-    out = []
-    for a in actions:
-        x = bundle.normalize(index.data(a.content).features[:a.frames])[None]
-        emb = bundle.style_embedding(bundle.normalize(index.data(a.exemplar).features))[None]
-        with torch.no_grad():
-            f, j = bundle.generate(x, emb, guidance, a.seed, steps)
-        out.append({"features": f[0].cpu().numpy().astype(np.float32), "joints": j[0].cpu().numpy().astype(np.float32)})
-    return out
-
-
-def floor_aligned(joints: np.ndarray) -> np.ndarray:
-    """Shift a clip vertically so its lowest foot joint touches y = 0: the paper's contact rule uses an
-    absolute 5 cm height, and a generated motion floating 6 cm up would otherwise have no contact frame
-    at all (FSF 0 by construction). Real and generated clips get the same treatment."""
-    from human_motion.metrics import FEET
-
-    j = np.asarray(joints, dtype=np.float64).copy()
-    j[..., 1] -= j[:, list(FEET), 1].min()
-    return j
-
-
-def per_action_kinematics(joints: list[np.ndarray], fps: float = 20.0) -> dict[str, np.ndarray]:
-    """FSF / A_pos / J_pos of each clip (floor-aligned), for paired comparisons on the same actions."""
-    from human_motion import metrics as M
-
-    al = [floor_aligned(j) for j in joints]
-    fsf = [M.foot_sliding_factor(j, fps, "y") for j in al]
-    return {"FSF": np.array([r.fsf for r in fsf]), "A_pos": np.array([M.a_pos(j, fps) for j in al]),
-            "J_pos": np.array([M.j_pos(j, fps) for j in al]),
-            "contact_pairs": np.array([sum(r.pairs) for r in fsf])}
-
-
-def paired(cache: Path, a: str, b: str, n: int) -> dict | None:
-    """How often run ``a`` beats run ``b`` (lower value) on the same action, per kinematic metric."""
-    fa, fb = cache / f"{a}.npz", cache / f"{b}.npz"
-    if not (fa.is_file() and fb.is_file()):
-        return None
-    za, zb = np.load(fa), np.load(fb)
-    ka = per_action_kinematics([za[f"j{i}"] for i in range(n)])
-    kb = per_action_kinematics([zb[f"j{i}"] for i in range(n)])
-    out = {k: {"lower": int((ka[k] < kb[k]).sum()), "equal": int((ka[k] == kb[k]).sum()), "of": n,
-               "mean_diff": float((ka[k] - kb[k]).mean())} for k in ("FSF", "A_pos", "J_pos")}
-    # FSF is 0 by construction for a clip without a foot-contact pair (nothing can slide), so its mean over
-    # all actions rewards a model for losing contacts; compare it where both clips have contact pairs too
-    both = (ka["contact_pairs"] > 0) & (kb["contact_pairs"] > 0)
-    out["FSF"].update({"both_defined": int(both.sum()),
-                       "mean_a_defined": float(ka["FSF"][both].mean()) if both.any() else float("nan"),
-                       "mean_b_defined": float(kb["FSF"][both].mean()) if both.any() else float("nan"),
-                       "lower_defined": int((ka["FSF"][both] < kb["FSF"][both]).sum())})
-    return out
-
-
-def kinematic_scores(joints: list[np.ndarray], fps: float = 20.0) -> dict:
-    from human_motion import metrics as M
-
-    al = [floor_aligned(j) for j in joints]
-    contact = [M.contact_frames(j[:, list(M.FEET)], "y").mean() for j in al]
-    return {"FSF": float(np.mean([M.fsf(j, fps, "y") for j in al])),
-            "A_pos": float(np.mean([M.a_pos(j, fps) for j in al])),
-            "J_pos": float(np.mean([M.j_pos(j, fps) for j in al])),
-            "contact_fraction": float(np.mean(contact))}
-
-
-def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Action], real_emb: np.ndarray | None) -> dict:
-    """SRA / leakage / CRA by judge ``net``, and FMD against ``real_emb`` (None: FMD not computed)."""
-    from human_motion import eval_nets as E
-
-    styles, contents = list(ck["styles"]), list(ck["contents"])
-    sc = E.generation_scores(net, feats, [styles.index(a.target_style) for a in actions],
-                             [styles.index(a.content_style) for a in actions],
-                             [contents.index(a.content_label) for a in actions])
-    return {"FMD": E.fmd(sc["embedding"], real_emb) if real_emb is not None else float("nan"), "CRA": sc["CRA"],
-            "SRA": sc["SRA"],
-            "SRA_content_style": sc["SRA_content_style"]}
+from .protocol import WALKING, Action, generate_set, select_actions
+from .scores import kinematic_scores, paired, recognition_scores
 
 
 def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | None, rollouts: int, workdir: Path,

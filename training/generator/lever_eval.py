@@ -21,7 +21,7 @@ from pathlib import Path
 
 def dataset2_actions(index, n: int, seed: int = 0, split: str = "val"):
     """Issue 14's primary protocol: dataset-2 contents, each with a dataset-2 exemplar of another style."""
-    from .evaluate import select_actions
+    from .protocol import select_actions
 
     return select_actions(index, n, seed, split=split, dataset="dataset-2")
 
@@ -33,7 +33,8 @@ def main(argv=None) -> int:
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C
-    from .evaluate import generate_set, kinematic_scores, recognition_scores
+    from .protocol import generate_set
+    from .scores import kinematic_scores, recognition_scores
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))

@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     from style_gen_node.pipeline import load_checkpoint, vae_from_checkpoint
 
     from . import common as C
-    from .evaluate import kinematic_scores
+    from .scores import kinematic_scores
 
     torch.set_num_threads(a.threads)
     index = C.load_index(a.data, 0)
