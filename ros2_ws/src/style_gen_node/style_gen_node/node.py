@@ -42,6 +42,8 @@ class GenOptions:
     allowed_root: list[str] = option([], "folders BVH paths may come from (default: shared data root and repo)")
     max_guidance: float = option(5.0, "largest guidance scale a request may ask for", lo=0.0, hi=50.0)
     max_steps: int = option(1000, "most sampling steps a request may ask for", lo=1, hi=1000)
+    default_steps: int = option(20, "DDIM steps of a request that asks for 0 (20: within noise of 50, "
+                                "reports/evaluation/report.md)", lo=1, hi=1000)
     queue_depth: int = option(100, "requests held while one is generated", lo=1, hi=10000)
     threads: int = option(1, "torch threads", lo=1, hi=256)
 
@@ -69,7 +71,8 @@ class StyleGenNode(Node):
 
         torch.set_num_threads(args.threads)
         roots = [Path(r) for r in args.allowed_root] or [data_root(), repo_root()]
-        cfg = ServiceConfig(allowed_roots=roots, max_guidance=args.max_guidance, max_steps=args.max_steps)
+        cfg = ServiceConfig(allowed_roots=roots, max_guidance=args.max_guidance, max_steps=args.max_steps,
+                            default_steps=args.default_steps)
         self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser)
         spec = TOPICS["/style_gen/motion"]
         self.pub = self.create_publisher(HumanMotion, spec.name, spec.qos())

@@ -37,7 +37,9 @@ class ServiceConfig:
     allowed_roots: list[Path] = field(default_factory=lambda: [data_root(), repo_root()])
     max_guidance: float = 5.0
     max_steps: int = 1000
-    default_steps: int = 50
+    # 20 DDIM steps: SRA, leakage, CRA, FMD and FSF within noise of 50 on the dataset-2 validation and test
+    # protocols (reports/evaluation/report.md, 'Fewer sampling steps'), at ~0.4x the latency
+    default_steps: int = 20
     min_content_s: float = 1.0
     min_style_s: float = 1.0
     max_bvh_bytes: int = B.DEFAULT_MAX_BYTES

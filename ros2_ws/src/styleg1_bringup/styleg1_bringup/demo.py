@@ -154,7 +154,7 @@ class MainJob:
         self.close()
 
     # ------------------------------------------------------------------ one trial
-    def trial(self, content: str, style: str, guidance: float = 0.5, seed: int = 0, steps: int = 50,
+    def trial(self, content: str, style: str, guidance: float = 0.5, seed: int = 0, steps: int = 0,
               duration_s: float = 0.0, track_timeout: float = 900.0) -> TrialOutcome:
         """generate -> retarget -> track; every failure ends the trial with the stage and the reason."""
         from style_msgs.action import TrackReference
@@ -302,7 +302,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--style", default=DEFAULT_STYLE, help="library style id, or a BVH exemplar path")
     ap.add_argument("--guidance", type=float, default=0.5, help="classifier-free guidance scale lambda")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=50, help="DDIM steps")
+    ap.add_argument("--steps", type=int, default=0, help="DDIM steps (0: the node default, 20)")
     ap.add_argument("--duration", type=float, default=0.0, help="seconds of motion (0: the content's length, <= 10 s)")
     ap.add_argument("--realtime", action="store_true", help="bridge paced to the wall clock instead of lockstep")
     ap.add_argument("--no-video", action="store_true")
