@@ -58,3 +58,20 @@ def test_a_cached_score_of_another_policy_is_computed_again(tmp_path, capsys):
     # recomputed, not the planted -1: the value the first call computed (deterministic for the seed)
     assert by["SP-original"]["real"]["sim_success_rate"] == first["sim_success_rate"] == 1.0
     assert json.loads(cache.read_text())["policy_sha"] == policy_fingerprint(EA.TRACKER_VARIANTS["SP-original"])
+
+
+def test_judges_and_dataset2_sections_of_the_report(tmp_path, shared_data):
+    """make evaluate's first part: the judges' ceilings and the dataset-2 protocol by both judges, cached per
+    checkpoint (2 actions, one lambda, to keep it short)."""
+    md = EA.judges_section(tmp_path)
+    assert "| dataset-2 | test |" in "\n".join(md)
+    j = json.loads((tmp_path / "judges.json").read_text())["judges"]
+    assert {v["arch"] for v in j.values()} == {"conv", "gru"}  # both shipped judges
+    runs = (("full", "denoiser.pt", (1.0,)),)
+    md = EA.dataset2_section(tmp_path, 2, runs=runs)
+    rows = [line for line in md if line.startswith("| full | 1 |")]
+    assert len(rows) == 1 and rows[0].count("%") == 5, md  # SRA and leakage by both judges, CRA
+    f = tmp_path / "dataset2" / "full_a2.json"
+    stamp = f.stat().st_mtime_ns
+    EA.dataset2_section(tmp_path, 2, runs=runs)
+    assert f.stat().st_mtime_ns == stamp  # the same checkpoint: read from the cache
