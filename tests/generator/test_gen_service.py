@@ -113,3 +113,25 @@ def test_mismatched_checkpoint_set_is_refused(tiny_dir, tmp_path):
     shutil.copy(other / "vae.pt", tiny_dir / "vae.pt")  # denoiser + library now belong to another VAE
     r = GeneratorService.from_model_dir(tiny_dir).handle(Request("walk", "proud"))
     assert not r.success and "generator not trained" in r.message and "other VAE" in r.message
+
+
+def test_exemplars_from_other_skeletons_and_a_user_joint_map(svc, tmp_path):
+    """A Mixamo (cm, y up, 60 fps) and a 100STYLE (cm, z up) exemplar are accepted as style; an unknown skeleton is
+    refused naming the closest known one and its missing joints, and accepted once a joint map sits beside it."""
+    import json
+
+    from bvh_writer import SMPL_ROLE, write_bvh
+
+    user = tmp_path / "user"
+    write_bvh(user / "mixamo.bvh", "mixamo", unit=0.01, up="y", fps=60.0, frames=180)
+    write_bvh(user / "s100.bvh", "100style", unit=0.01, up="z", fps=30.0, frames=90)
+    for f in ("mixamo.bvh", "s100.bvh"):
+        r = svc.handle(Request("walk", str(user / f), 1.0, 0, 5, 2.0))
+        assert r.success, r.message
+    write_bvh(user / "custom.bvh", "custom", unit=0.01, fps=30.0, frames=90)
+    r = svc.handle(Request("walk", str(user / "custom.bvh"), 1.0, 0, 5, 2.0))
+    assert not r.success and "skeleton not recognised" in r.message and "custom.joints.json" in r.message, r.message
+    roles = SMPL_ROLE
+    (user / "custom.joints.json").write_text(json.dumps({k: f"j_{v}" for k, v in roles.items()}))
+    r = svc.handle(Request("walk", str(user / "custom.bvh"), 1.0, 0, 5, 2.0))
+    assert r.success, r.message

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .skeleton import JointMapping, MAPPINGS
+from .skeleton import MAPPINGS, SMPL22_JOINT_NAMES, JointMapping
 
 DEFAULT_MAX_BYTES: int = 64 * 1024 * 1024
 _POS_CHANNELS = ("Xposition", "Yposition", "Zposition")
@@ -340,17 +340,74 @@ def resample(positions: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarra
     return x[i0] * (1.0 - w) + x[i0 + 1] * w
 
 
+# file unit -> metres candidates for a skeleton of unknown unit (CMU's common BVH conversion uses its own unit)
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "inch": 0.0254, "mm": 0.001, "cmu": 0.056444}
+HEAD_TO_ANKLE_M = (0.9, 2.2)  # plausible standing head-to-ankle height of a person, metres
+
+
+def pick_mapping(bvh: BVHMotion, user_map: Path | None = None) -> JointMapping:
+    """The joint mapping for ``bvh``: a user JSON joint map if given, else the first known skeleton whose joint
+    names are all present. ValueError naming the closest known skeleton and the joints it misses."""
+    import json
+
+    from .skeleton import mapping_from_json
+
+    if user_map is not None:
+        m = mapping_from_json(json.loads(Path(user_map).read_text()), dataset=f"user map {Path(user_map).name}")
+        missing = sorted(m.source_joints() - set(bvh.joint_names))
+        if missing:
+            raise ValueError(f"joint map {Path(user_map).name} names joints the BVH lacks: {missing}")
+        return m
+    for m in MAPPINGS.values():
+        if joint_names_present(bvh, m.source_joints()):
+            return m
+    have = set(bvh.joint_names)
+    best = max(MAPPINGS.values(), key=lambda m: len(m.source_joints() & have))
+    missing = sorted(best.source_joints() - have)
+    raise ValueError(f"skeleton not recognised: none of {list(MAPPINGS)} matches its joint names (closest: "
+                     f"{best.dataset}, missing {missing}); give a joint map (SMPL-22 name -> joint name) as JSON")
+
+
+def detect_units_and_up(bvh: BVHMotion, mapping: JointMapping) -> tuple[float, str]:
+    """(file unit -> metres, up axis) from the motion itself (rest poses are often not upright, the Bandai-Namco
+    one lies along x): the up axis is the one the head sits above the ankles along over the clip (median); the
+    unit is the candidate (``UNIT_SCALES``) that gives a person's head-to-ankle height. ValueError when neither is
+    plausible (a lying actor, an x-up skeleton, a giant or a doll)."""
+    smpl = mapping.apply(forward_kinematics(bvh), bvh.joint_names)
+    head = smpl[:, SMPL22_JOINT_NAMES.index("head")]
+    ankles = smpl[:, [SMPL22_JOINT_NAMES.index("left_ankle"), SMPL22_JOINT_NAMES.index("right_ankle")]].mean(1)
+    d = np.median(head - ankles, axis=0)
+    axis = int(np.argmax(np.abs(d)))
+    if axis == 0 or d[axis] <= 0:
+        raise ValueError(f"cannot tell the up axis: over the clip the head is off the ankles by {d.round(3).tolist()}"
+                         " (file units); expected +y or +z")
+    height = float(np.linalg.norm(d))
+    fits = {u: k for u, k in UNIT_SCALES.items() if HEAD_TO_ANKLE_M[0] <= height * k <= HEAD_TO_ANKLE_M[1]}
+    if not fits:
+        raise ValueError(f"cannot tell the unit: head-to-ankle height {height:.4g} file units is no person's in "
+                         f"{list(UNIT_SCALES)}")
+    unit = min(fits, key=lambda u: abs(height * fits[u] - 1.45))
+    return fits[unit], "yz"[axis - 1]
+
+
 def load_bvh_smpl22(
     path: str | os.PathLike,
     mapping: JointMapping | str = "bandai_namco",
     target_fps: float = 20.0,
-    unit_scale: float = 0.01,
-    up_axis: str = "y",
+    unit_scale: float | None = 0.01,
+    up_axis: str | None = "y",
     max_bytes: int = DEFAULT_MAX_BYTES,
 ) -> np.ndarray:
-    """BVH file -> SMPL-22 joint positions ``(T, 22, 3)`` in the generator frame at ``target_fps``."""
+    """BVH file -> SMPL-22 joint positions ``(T, 22, 3)`` in the generator frame at ``target_fps``.
+
+    ``unit_scale`` / ``up_axis`` None: detected from the skeleton (:func:`detect_units_and_up`); the defaults are
+    the Bandai-Namco data's (centimetres, y up)."""
     bvh = read_bvh(path, max_bytes=max_bytes)
     m = MAPPINGS[mapping] if isinstance(mapping, str) else mapping
+    if unit_scale is None or up_axis is None:
+        k, up = detect_units_and_up(bvh, m)
+        unit_scale = k if unit_scale is None else unit_scale
+        up_axis = up if up_axis is None else up_axis
     world = forward_kinematics(bvh)
     joints = m.apply(world, bvh.joint_names)
     joints = resample(to_generator_frame(joints, unit_scale, up_axis, put_on_floor=False), bvh.fps, target_fps)

@@ -157,7 +157,67 @@ BANDAI_NAMCO_MAPPING = JointMapping(
 )
 
 #: Mappings by data-set key, so callers pick one by name from config.
-MAPPINGS: Mapping[str, JointMapping] = {"bandai_namco": BANDAI_NAMCO_MAPPING}
+def _chain(dataset: str, notes: str, *, hips: str, hip: str, knee: str, ankle: str, foot: str, spine: tuple,
+           neck: str, head: str, collar: str, shoulder: str, elbow: str, wrist: str) -> JointMapping:
+    """A mapping from per-side joint name patterns (``{s}`` = the side's word) and a 3-entry trunk (names, or
+    ``(name, weight)`` tuples for an interpolated SMPL spine joint)."""
+    def side(pattern: str, s: str) -> tuple[tuple[str, float], ...]:
+        return _one(pattern.format(s=s))
+
+    def trunk(x):
+        return _one(x) if isinstance(x, str) else tuple(x)
+
+    L, R = "Left", "Right"
+    return JointMapping(dataset=dataset, notes=notes, sources=(
+        _one(hips), side(hip, L), side(hip, R), trunk(spine[0]), side(knee, L), side(knee, R), trunk(spine[1]),
+        side(ankle, L), side(ankle, R), trunk(spine[2]), side(foot, L), side(foot, R), _one(neck),
+        side(collar, L), side(collar, R), _one(head), side(shoulder, L), side(shoulder, R), side(elbow, L),
+        side(elbow, R), side(wrist, L), side(wrist, R)))
+
+
+#: Mixamo (Adobe) rigs: "mixamorig:" prefixed names, three spine joints.
+MIXAMO_MAPPING = _chain(
+    "mixamo", "mixamorig:Spine/Spine1/Spine2 = SMPL spine1/2/3; LeftShoulder = collar, LeftArm = shoulder",
+    hips="mixamorig:Hips", hip="mixamorig:{s}UpLeg", knee="mixamorig:{s}Leg", ankle="mixamorig:{s}Foot",
+    foot="mixamorig:{s}ToeBase", spine=("mixamorig:Spine", "mixamorig:Spine1", "mixamorig:Spine2"),
+    neck="mixamorig:Neck", head="mixamorig:Head", collar="mixamorig:{s}Shoulder", shoulder="mixamorig:{s}Arm",
+    elbow="mixamorig:{s}ForeArm", wrist="mixamorig:{s}Hand")
+#: Ubisoft LAFAN1: Mixamo-like names without the prefix, toes called "Toe".
+LAFAN1_MAPPING = _chain(
+    "lafan1", "Spine/Spine1/Spine2 = SMPL spine1/2/3", hips="Hips", hip="{s}UpLeg", knee="{s}Leg", ankle="{s}Foot",
+    foot="{s}Toe", spine=("Spine", "Spine1", "Spine2"), neck="Neck", head="Head", collar="{s}Shoulder",
+    shoulder="{s}Arm", elbow="{s}ForeArm", wrist="{s}Hand")
+#: CMU mocap in the common BVH conversion (LowerBack -> Spine -> Spine1, Neck -> Neck1 -> Head).
+CMU_MAPPING = _chain(
+    "cmu", "two spine joints: spine1 = Spine, spine2 = midpoint of Spine and Spine1, spine3 = Spine1",
+    hips="Hips", hip="{s}UpLeg", knee="{s}Leg", ankle="{s}Foot", foot="{s}ToeBase",
+    spine=("Spine", (("Spine", 0.5), ("Spine1", 0.5)), "Spine1"), neck="Neck", head="Head",
+    collar="{s}Shoulder", shoulder="{s}Arm", elbow="{s}ForeArm", wrist="{s}Hand")
+#: 100STYLE (Mason et al.): Chest..Chest4 trunk, anatomical joint names.
+STYLE100_MAPPING = _chain(
+    "100style", "Chest/Chest2/Chest3 = SMPL spine1/2/3 (Chest4 unused)", hips="Hips", hip="{s}Hip", knee="{s}Knee",
+    ankle="{s}Ankle", foot="{s}Toe", spine=("Chest", "Chest2", "Chest3"), neck="Neck", head="Head",
+    collar="{s}Collar", shoulder="{s}Shoulder", elbow="{s}Elbow", wrist="{s}Wrist")
+
+#: Skeletons recognised by their joint names (the first whose joints are all present is used).
+MAPPINGS: Mapping[str, JointMapping] = {"bandai_namco": BANDAI_NAMCO_MAPPING, "mixamo": MIXAMO_MAPPING,
+                                        "cmu": CMU_MAPPING, "lafan1": LAFAN1_MAPPING, "100style": STYLE100_MAPPING}
+
+
+def mapping_from_json(data: Mapping, dataset: str = "user") -> JointMapping:
+    """A user joint map: ``{"pelvis": "Root", "spine2": [["Spine", 0.5], ["Chest", 0.5]], ...}`` — every one of
+    the 22 SMPL joint names, each a source joint name or weighted source joints (weights summing to 1)."""
+    missing = [n for n in SMPL22_JOINT_NAMES if n not in data]
+    if missing:
+        raise ValueError(f"joint map lacks SMPL-22 joints {missing}")
+    unknown = sorted(set(data) - set(SMPL22_JOINT_NAMES))
+    if unknown:
+        raise ValueError(f"joint map names unknown SMPL-22 joints {unknown}")
+    sources = []
+    for n in SMPL22_JOINT_NAMES:
+        v = data[n]
+        sources.append(_one(v) if isinstance(v, str) else tuple((str(a), float(w)) for a, w in v))
+    return JointMapping(dataset=dataset, sources=tuple(sources), notes="user joint map")
 
 
 def bone_lengths(joints: np.ndarray) -> np.ndarray:

@@ -24,7 +24,6 @@ from human_motion import bvh as B
 from human_motion import features as F
 from human_motion.dataset import FPS
 from styleg1_common.paths import data_root, repo_root
-from human_motion.skeleton import MAPPINGS
 from .pipeline import TRAIN_COMMANDS, GeneratorBundle, NotTrained
 
 
@@ -158,11 +157,16 @@ class GeneratorService:
     def _read_bvh(self, path: Path, role: str) -> np.ndarray:
         try:
             head = B.read_bvh(path, max_bytes=self.config.max_bvh_bytes)
-            mapping = next((m for m in MAPPINGS.values() if B.joint_names_present(head, m.source_joints())), None)
-            if mapping is None:
-                raise RequestError(f"{role} BVH {path}: skeleton not supported (no joint mapping in "
-                                   f"{list(MAPPINGS)} matches its joint names)")
-            joints = B.load_bvh_smpl22(path, mapping=mapping, target_fps=FPS, max_bytes=self.config.max_bvh_bytes)
+            # a user joint map beside the file (clip.bvh -> clip.joints.json) wins over the known skeletons
+            user_map = path.with_suffix(".joints.json")
+            try:
+                mapping = B.pick_mapping(head, user_map if user_map.is_file() else None)
+                scale, up = (0.01, "y") if mapping.dataset == "bandai_namco" else B.detect_units_and_up(head, mapping)
+            except ValueError as e:
+                raise RequestError(f"{role} BVH {path}: {e}" + ("" if user_map.is_file() else
+                                   f" in {user_map.name} beside it")) from e
+            joints = B.load_bvh_smpl22(path, mapping=mapping, target_fps=FPS, unit_scale=scale, up_axis=up,
+                                       max_bytes=self.config.max_bvh_bytes)
             if joints.shape[0] < 2:
                 raise RequestError(f"{role} BVH {path} is too short: {joints.shape[0]} frame(s) at {FPS:g} fps")
             feats = F.extract_features(joints)
