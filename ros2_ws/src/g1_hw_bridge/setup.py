@@ -1,0 +1,19 @@
+from setuptools import find_packages, setup
+
+package_name = "g1_hw_bridge"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="StyleG1 developers",
+    maintainer_email="dev@styleg1.org",
+    description="The G1 hardware path: Unitree hg low-level messages packed and CRC-checked as the robot does.",
+    license="Apache-2.0",
+)
