@@ -38,6 +38,10 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 NUM_JOINTS = len(JOINT_NAMES)
 JOINT_INDEX: dict[str, int] = {n: i for i, n in enumerate(JOINT_NAMES)}
+# Unitree's motor slot of each joint in LowCmd.motor_cmd / LowState.motor_state (left leg 0-5, right leg 6-11, waist
+# 12-14, left arm 15-21, right arm 22-28; slots 29-34 unused on the 29-DoF G1): the table's order is Unitree's
+UNITREE_MOTOR_INDEX: dict[str, int] = {n: i for i, n in enumerate(JOINT_NAMES)}
+UNITREE_MOTOR_SLOTS = 35
 
 ROOT_BODY = "pelvis"
 TORSO_BODY = "torso_link"
