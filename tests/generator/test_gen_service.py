@@ -135,3 +135,31 @@ def test_exemplars_from_other_skeletons_and_a_user_joint_map(svc, tmp_path):
     (user / "custom.joints.json").write_text(json.dumps({k: f"j_{v}" for k, v in roles.items()}))
     r = svc.handle(Request("walk", str(user / "custom.bvh"), 1.0, 0, 5, 2.0))
     assert r.success, r.message
+
+
+def test_blended_styles(svc, shared_bvh):
+    """``proud*0.7 + exhausted*0.3``: weights normalised, the weight-1 blend is the style itself, bad blends refused."""
+    import torch
+
+    from style_gen_node.blend import blend_embeddings, parse_blend
+
+    assert parse_blend("proud*0.7 + tired*0.3") == [("proud", 0.7), ("tired", 0.3)]
+    assert parse_blend("proud + elderly") == [("proud", 0.5), ("elderly", 0.5)]
+    e1, e2 = torch.nn.functional.normalize(torch.randn(2, 16), dim=-1)
+    m = blend_embeddings([e1, e2], [0.5, 0.5])
+    assert torch.isclose(m.norm(), torch.tensor(1.0)) and torch.allclose(blend_embeddings([e1, e2], [1.0, 0.0]), e1)
+    a, b = "proud", str(shared_bvh)  # the test library has one style; a BVH exemplar is the other component
+    # the condition the denoiser gets (the tiny test model's adaLN-Zero blocks ignore the style, so compare
+    # conditions, not outputs): the blend of the components' embeddings, the weight-1 blend the style itself
+    pure = svc.resolve_style(a).embedding
+    ex = svc.bundle.style_embedding(svc.resolve(b, "style").features).cpu()
+    torch.testing.assert_close(svc.resolve_style(f"{a}*1 + {b}*0").embedding, pure)
+    mixed = svc.resolve_style(f"{a}*0.5 + {b}*0.5")
+    torch.testing.assert_close(mixed.embedding, blend_embeddings([pure, ex], [0.5, 0.5]))
+    assert not torch.allclose(mixed.embedding, pure)
+    r = svc.handle(Request("walk", f"{a}*0.5 + {b}*0.5", 1.0, 0, 5, 2.0))
+    assert r.success and r.style == f"{a}*0.50 + {b}*0.50", r.message
+    for bad, text in ((f"{a}*-1 + {b}", ">= 0"), (f"{a}*x + {b}", "not a number"), (f"{a}*0 + {b}*0", "no positive"),
+                      (f"{a} + nosuchstyle", "unknown style id")):
+        r = svc.handle(Request("walk", bad, 1.0, 0, 5, 2.0))
+        assert not r.success and text in r.message, (bad, r.message)

@@ -45,14 +45,16 @@ def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frame
     return out
 
 
-def generate_set(bundle, index, actions: list[Action], guidance: float, steps: int) -> list[dict]:
-    """Raw features (T, 263) and joints (T, 22, 3, generator frame) per action; same noise per seed."""
+def generate_set(bundle, index, actions: list[Action], guidance: float, steps: int, embed=None) -> list[dict]:
+    """Raw features (T, 263) and joints (T, 22, 3, generator frame) per action; same noise per seed.
+    ``embed(action)`` overrides the style condition (default: the action's exemplar's embedding)."""
     import torch
 
     out = []
     for a in actions:
         x = bundle.normalize(index.data(a.content).features[:a.frames])[None]
-        emb = bundle.style_embedding(bundle.normalize(index.data(a.exemplar).features))[None]
+        emb = (embed(a) if embed is not None else
+               bundle.style_embedding(bundle.normalize(index.data(a.exemplar).features)))[None]
         with torch.no_grad():
             f, j = bundle.generate(x, emb, guidance, a.seed, steps)
         out.append({"features": f[0].cpu().numpy().astype(np.float32), "joints": j[0].cpu().numpy().astype(np.float32)})

@@ -24,6 +24,8 @@ from human_motion import bvh as B
 from human_motion import features as F
 from human_motion.dataset import FPS
 from styleg1_common.paths import data_root, repo_root
+
+from .blend import blend_embeddings, is_blend, parse_blend
 from .pipeline import TRAIN_COMMANDS, GeneratorBundle, NotTrained
 
 
@@ -202,6 +204,22 @@ class GeneratorService:
             raise RequestError(f"{role} BVH {spec} is too short: {x.shape[0] / FPS:.2f} s, need at least {need:g} s")
         return _Motion(x, label)
 
+    def resolve_style(self, spec: str) -> _Motion:
+        """A style id, a BVH path, or a blend of them (``proud*0.7 + tired*0.3``, :mod:`style_gen_node.blend`)."""
+        if not is_blend(spec):
+            return self.resolve(spec, "style")
+        try:
+            parts = parse_blend(spec)
+        except ValueError as e:
+            raise RequestError(str(e)) from e
+        b = self.bundle
+        embs, labels = [], []
+        for name, w in parts:
+            m = self.resolve(name, "style")
+            embs.append(m.embedding if m.embedding is not None else b.style_embedding(m.features).cpu())
+            labels.append(f"{m.label}*{w:.2f}")
+        return _Motion(torch.empty(0, 263), " + ".join(labels), embedding=blend_embeddings(embs, [w for _, w in parts]))
+
     # ------------------------------------------------------------------ handling
     def handle(self, req: Request) -> Result:
         t0 = time.perf_counter()
@@ -220,7 +238,7 @@ class GeneratorService:
     def _generate(self, req: Request, g: float, seed: int, steps: int, dur: float, t0: float) -> Result:
         b = self.bundle
         content = self.resolve(req.content, "content")
-        style = self.resolve(req.style, "style")
+        style = self.resolve_style(req.style)
         T_avail = content.features.shape[0]
         T_max = b.max_frames
         notes = []
