@@ -163,3 +163,21 @@ def test_blended_styles(svc, shared_bvh):
                       (f"{a} + nosuchstyle", "unknown style id")):
         r = svc.handle(Request("walk", bad, 1.0, 0, 5, 2.0))
         assert not r.success and text in r.message, (bad, r.message)
+
+
+def test_part_wise_style_keeps_the_content_legs(svc):
+    """style_parts="upper": the result's legs and path are the content's (to float precision), the upper body is
+    the generated one; a bad part name is refused."""
+    from human_motion.features import joints_from_features
+    from human_motion.parts import LEG_JOINTS, UPPER_JOINTS, compose
+
+    whole = svc.handle(Request("walk", "proud", 2.0, 0, 5, 2.0))
+    upper = svc.handle(Request("walk", "proud", 2.0, 0, 5, 2.0, style_parts="upper"))
+    assert whole.success and upper.success and "upper body only" in upper.message, upper.message
+    content = svc.bundle.stats.denormalize(svc.resolve("walk", "content").features[:40].numpy().astype(np.float64))
+    jc, ju = joints_from_features(content), joints_from_features(upper.features.astype(np.float64))
+    np.testing.assert_allclose(ju[:, list(LEG_JOINTS)], jc[:, list(LEG_JOINTS)], atol=1e-4)
+    np.testing.assert_allclose(upper.features, compose(content, whole.features.astype(np.float64), "upper"), atol=1e-4)
+    assert not np.allclose(ju[:, list(UPPER_JOINTS)], jc[:, list(UPPER_JOINTS)], atol=1e-4)
+    r = svc.handle(Request("walk", "proud", 1.0, 0, 5, 2.0, style_parts="arms"))
+    assert not r.success and "style_parts 'arms'" in r.message

@@ -88,7 +88,7 @@ class StyleGenNode(Node):
 
     def on_generate(self, req: GenerateMotion.Request, res: GenerateMotion.Response) -> GenerateMotion.Response:
         r = self.core.handle(Request(req.content, req.style, float(req.guidance_scale), int(req.seed),
-                                     int(req.steps), float(req.duration_s)))
+                                     int(req.steps), float(req.duration_s), str(req.style_parts)))
         self.served += 1
         res.success, res.message, res.generation_time_s = r.success, r.message, float(r.generation_time_s)
         if r.success:

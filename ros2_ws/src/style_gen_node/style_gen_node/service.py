@@ -23,6 +23,7 @@ import torch
 from human_motion import bvh as B
 from human_motion import features as F
 from human_motion.dataset import FPS
+from human_motion.parts import PARTS, compose
 from styleg1_common.paths import data_root, repo_root
 
 from .blend import blend_embeddings, is_blend, parse_blend
@@ -54,6 +55,7 @@ class Request:
     seed: int = 0
     steps: int = 0
     duration_s: float = 0.0
+    style_parts: str = ""  # "" whole body, "upper" or "lower" (human_motion.parts)
 
 
 @dataclass
@@ -140,6 +142,8 @@ class GeneratorService:
         steps = int(req.steps) or c.default_steps
         if not 1 <= steps <= c.max_steps:
             raise RequestError(f"steps {steps} out of range [1, {c.max_steps}] (0 = default {c.default_steps})")
+        if req.style_parts not in ("", *PARTS):
+            raise RequestError(f"style_parts {req.style_parts!r}: expected '' (whole body) or one of {list(PARTS)}")
         dur = float(req.duration_s)
         if not math.isfinite(dur) or dur < 0.0:
             raise RequestError(f"duration_s {dur} must be finite and >= 0 (0 = the content's length)")
@@ -259,6 +263,12 @@ class GeneratorService:
         emb = style.embedding if style.embedding is not None else b.style_embedding(style.features)
         feats, joints = b.generate(x, emb[None], g, seed, steps, content_latent=latent)
         feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
+        if req.style_parts:
+            # part-wise style: the content's features outside the styled part (human_motion.parts)
+            raw_content = b.stats.denormalize(content.features[:T].cpu().numpy().astype(np.float64))
+            feats = compose(raw_content, feats.astype(np.float64), req.style_parts)
+            joints = F.joints_from_features(feats)
+            notes.append(f"style on the {req.style_parts} body only")
         if not (np.isfinite(feats).all() and np.isfinite(joints).all()):
             raise RequestError("generation produced non-finite values (checkpoint broken?)")
         msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g}, seed {seed}"

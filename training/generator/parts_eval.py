@@ -1,0 +1,74 @@
+"""Part-wise style measured: the upper body styled, the legs kept (``GenerateMotion.style_parts = "upper"``).
+
+    python -m training.generator.parts_eval --actions 64 --out reports/evaluation/parts.json
+
+On the dataset-2 test protocol's actions (λ 1, the node's 20 DDIM steps): the whole-body result and its upper-body
+composite (``human_motion.parts.compose``, as the node does) against the content clip: mean joint-position error
+of the leg joints and of the upper-body joints to the content (metres, root-relative, as J(.) gives them), and
+the share the judges recognise as the exemplar's style.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    import torch
+
+    from human_motion import eval_nets as E
+    from human_motion.features import joints_from_features
+    from human_motion.parts import LEG_JOINTS, UPPER_JOINTS, compose
+    from style_gen_node.pipeline import GeneratorBundle
+
+    from . import common as C
+    from .protocol import generate_set, select_actions
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
+    ap.add_argument("--judges", type=Path, nargs="+", default=[Path("models/eval/motion_eval_net.pt"),
+                                                              Path("models/eval/judge_gru/motion_eval_net.pt")])
+    ap.add_argument("--actions", type=int, default=64)
+    ap.add_argument("--guidance", type=float, default=1.0)
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--out", type=Path, default=None)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    t0 = time.time()
+    index = C.load_index(None, 0, None)
+    actions = select_actions(index, a.actions, 0, split="test", dataset="dataset-2")
+    bundle = GeneratorBundle.load(a.model_dir)
+    gen = generate_set(bundle, index, actions, a.guidance, a.steps)
+    content = [index.data(x.content).features[:x.frames].astype(np.float64) for x in actions]
+    sets = {"content": content, "whole body": [g["features"].astype(np.float64) for g in gen],
+            "upper body only": [compose(c, g["features"].astype(np.float64), "upper") for c, g in zip(content, gen)]}
+    judges = [E.load_eval_net(j) for j in a.judges if j.is_file()]
+
+    def err(f, c, joints):
+        jf, jc = joints_from_features(f), joints_from_features(c)
+        rel = lambda j: j - j[:, :1]  # noqa: E731 - root-relative: the part, not the path
+        return float(np.linalg.norm(rel(jf)[:, joints] - rel(jc)[:, joints], axis=-1).mean())
+
+    rows = []
+    for name, feats in sets.items():
+        row = {"set": name, "leg_error_m": float(np.mean([err(f, c, list(LEG_JOINTS)) for f, c in zip(feats, content)])),
+               "upper_error_m": float(np.mean([err(f, c, list(UPPER_JOINTS)) for f, c in zip(feats, content)]))}
+        for k, (net, ck) in enumerate(judges, start=1):
+            styles = list(ck["styles"])
+            pred = E.score_clips(net, [f.astype(np.float32) for f in feats])["style_logits"].argmax(-1)
+            row[f"SRA_judge{k}"] = float(np.mean([p == styles.index(x.target_style) for p, x in zip(pred, actions)]))
+        rows.append(row)
+        print(f"[parts_eval] {name}: " + ", ".join(f"{k} {v:.4f}" for k, v in row.items() if k != "set"), flush=True)
+    res = {"actions": len(actions), "guidance": a.guidance, "steps": a.steps, "rows": rows, "wall_s": time.time() - t0}
+    if a.out:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(res, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
