@@ -45,3 +45,14 @@ def test_a_bad_option_stops_the_node_naming_it(tmp_path, params, needle):
         with pytest.raises(RuntimeError) as e:
             g.start(python_module("tracker_node", "tracker_node.node", *ros_params(**params)), wait_ready=60.0)
     assert needle in str(e.value), str(e.value)
+
+
+def test_an_old_style_flag_is_refused_with_the_way_to_set_options(tmp_path):
+    """Node options moved to ROS parameters: a command-line flag is refused, not ignored."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "tracker_node.node", "--mode", "realtime"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "unexpected arguments ['--mode', 'realtime']" in r.stderr
+    assert "--ros-args -p name:=value" in r.stderr

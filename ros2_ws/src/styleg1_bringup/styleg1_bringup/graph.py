@@ -23,7 +23,7 @@ from styleg1_ros.interfaces import READY_LINE
 @dataclass
 class NodeSpec:
     name: str
-    argv: list[str]                        # e.g. [sys.executable, "-m", "g1_sim_bridge.node", "--mode", "lockstep"]
+    argv: list[str]                        # e.g. [sys.executable, "-m", "g1_sim_bridge.node", "--ros-args", "-p", "mode:=lockstep"]
     ready_line: str = READY_LINE
     env: dict[str, str] = field(default_factory=dict)
 

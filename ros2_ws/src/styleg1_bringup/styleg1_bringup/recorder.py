@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         # closing a long bag takes a moment; a killed recorder's bag is repairable
         return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop, tick=tick, ready_note=f"out={args.out}",
                     stop_deadline_s=20.0, spin_in_main=True)
-    return run_node("trial_recorder", build, argv)
+    return run_node("trial_recorder", build, argv, takes_args=True)
 
 
 if __name__ == "__main__":

@@ -40,17 +40,25 @@ class Spin:
     spin_in_main: bool = False
 
 
-def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | None = None) -> int:
+def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | None = None,
+             takes_args: bool = False) -> int:
     """Run one node process. ``build(args)`` gets the non-ROS command-line arguments, creates its nodes
     (after ``rclpy.init``, so ROS parameters from ``--ros-args`` / ``--params-file`` apply) and returns
-    what to spin."""
+    what to spin. A node that ``takes_args`` False refuses any other argument (an old ``--flag`` would
+    otherwise be ignored silently) and says how its options are set."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     argv = list(sys.argv[1:] if argv is None else argv)
+    rest = rclpy.utilities.remove_ros_args([sys.argv[0], *argv])[1:]
+    if rest and not takes_args:
+        print(f"{name}: unexpected arguments {rest}: node options are ROS parameters, e.g. "
+              f"`--ros-args -p name:=value` or `--ros-args --params-file FILE` (docs/params.example.yaml)",
+              file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=[sys.argv[0], *argv])
     try:
-        spin = build(rclpy.utilities.remove_ros_args([sys.argv[0], *argv])[1:])
+        spin = build(rest)
     except BaseException:
         if rclpy.ok():
             rclpy.shutdown()
