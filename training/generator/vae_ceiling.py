@@ -21,6 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vae", type=Path, default=Path("models/generator/vae.pt"))
     ap.add_argument("--eval-net", type=Path, default=Path("models/eval/motion_eval_net.pt"))
     ap.add_argument("--split", default="test")
+    ap.add_argument("--dataset", default=None, help="one data set only (e.g. dataset-2, the primary protocol's)")
     ap.add_argument("--data", default=None)
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
@@ -41,7 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     vae.eval()
     net, ck = E.load_eval_net(a.eval_net)
     styles, contents = list(ck["styles"]), list(ck["contents"])
-    clips = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60]
+    clips = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60
+             and (a.dataset is None or c.dataset == a.dataset)]
     real, rec, joints = [], [], {"real": [], "vae_reconstruction": []}
     for c in clips:
         f = index.data(c).features[:vae.cfg.max_frames]
@@ -57,13 +59,20 @@ def main(argv: list[str] | None = None) -> int:
     sl = [styles.index(c.style) for c in clips]
     cl = [contents.index(c.content) for c in clips]
     out = {"clips": len(clips), "split": a.split}
+    # FMD against the train split's clips of the same data sets (lever_eval's reference): a generated set cannot be
+    # closer to real motion than the reconstructions of real clips are
+    sets = {c.dataset for c in clips}
+    ref = [index.data(c).features[:vae.cfg.max_frames] for c in index.clips("train")
+           if c.dataset in sets and index.data(c).features.shape[0] >= 60]
+    ref_emb = E.score_clips(net, ref)["embedding"]
     for name, feats in (("real", real), ("vae_reconstruction", rec)):
         o = E.score_clips(net, feats)
         kin = kinematic_scores(joints[name])
         out[name] = {"style_accuracy": E.accuracy(o["style_logits"], sl),
-                     "content_accuracy": E.accuracy(o["content_logits"], cl), **kin}
+                     "content_accuracy": E.accuracy(o["content_logits"], cl), "FMD_vs_train": E.fmd(o["embedding"], ref_emb),
+                     **kin}
         print(f"{name}: style accuracy {out[name]['style_accuracy']:.3f}, content accuracy "
-              f"{out[name]['content_accuracy']:.3f}, FSF {kin['FSF']:.4f}, A_pos {kin['A_pos']:.3f}, "
+              f"{out[name]['content_accuracy']:.3f}, FMD vs train {out[name]['FMD_vs_train']:.0f}, FSF {kin['FSF']:.4f}, A_pos {kin['A_pos']:.3f}, "
               f"J_pos {kin['J_pos']:.3f}, contact fraction {kin['contact_fraction']:.3f} ({len(clips)} {a.split} clips)")
     out["vae_reconstruction"]["joint_error_m"] = float(np.mean(joint_err))
     print(f"reconstruction joint error {np.mean(joint_err) * 100:.1f} cm (root included)")
