@@ -49,8 +49,15 @@ def test_realtime_walk_has_no_fall_and_no_stale_hold(tmp_path):
     assert rt["success"], (rt["reason"], rt["stages"])
     bag = read_bag(tmp_path / "rt" / "bag")
     t0, t1 = _tracking_window(bag)
-    state = bag["/g1/state"]
-    inside = (state.t_ns >= t0) & (state.t_ns <= t1)
+    state, st = bag["/g1/state"], bag["/tracker/status"]
+    # the trial's states: the reset epoch the trial ran in (RobotState.reset_count) and the stamps of its TRACKING
+    # statuses. Not receive times: the recorder can take a burst of states late, and then states published before
+    # the trial's reset (idle hold, where a short hold is no fault) carry receive times inside the trial (seen once
+    # in CI: 10 pre-reset hold states counted as the trial's)
+    rc = np.asarray(state["reset_count"], dtype=np.int64)
+    tracking = st["mode"] == 1
+    s_lo, s_hi = float(st.stamp[tracking].min()), float(st.stamp[tracking].max())
+    inside = (rc == rc.max()) & (state.stamp >= s_lo - 1e-6) & (state.stamp <= s_hi + 1e-6)
     # the bridge holds before the first command and after the last (nobody commands then); while the
     # tracker runs, a hold means the control path missed 3 periods
     assert inside.sum() >= 0.9 * (t1 - t0) * 1e-9 / 0.02, (int(inside.sum()), t0, t1)
