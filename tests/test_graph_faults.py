@@ -97,7 +97,8 @@ def test_good_trial_succeeds_and_tracks(job, tmp_path):
     # tracked, not merely upright: the error of a tracking policy (a robot standing still scores ~0.043 on a
     # walk) and a pelvis that went the reference's way (standing or stepping in place gives ~0). The shipped walk
     # policy covers only part of a walk's displacement (issue 16): ~40-50 % of real walks, and of this 3 s
-    # session-7 proud walk 25-35 % over this session's CI runs (one run 24.6 %), hence the bound 0.2
+    # session-7 proud walk 24.6 % and 39.9 % in two CI runs of this session (the lockstep trial is not exactly
+    # repeatable after the fault tests before it), hence the bound 0.2
     assert o.tracking_error < 0.036
     assert rep["path"]["displacement_ratio"] >= 0.2, rep["path"]
     assert rep["tracker"]["final_mode"] == "idle", rep["tracker"]
