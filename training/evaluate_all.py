@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+from training.generator.scores import JUDGES
+
 TRACKER_VARIANTS = {  # paper table 3 name -> checkpoint (those not trained yet are listed as such)
     "SP-original": Path("models/tracker/walk_generalist/policy.pt"),
     "SP-stylized": Path("models/tracker/sp_stylized/policy.pt"),
@@ -79,7 +81,6 @@ def tracker_table(out: Path, real: list[Path], stylized: list[Path], rollouts: i
     return rows
 
 
-JUDGES = (Path("models/eval/motion_eval_net.pt"), Path("models/eval/judge_gru/motion_eval_net.pt"))
 D2_RUNS = (("full", "denoiser.pt", (0.0, 0.5, 1.0, 2.5)), ("no_both", "denoiser_no_both.pt", (0.0, 1.0)),
            ("mcm_ldm", "denoiser_mcm_ldm.pt", (1.0, 2.5)))
 

@@ -17,21 +17,22 @@ from pathlib import Path
 
 import numpy as np
 
+from .scores import JUDGES
+
 
 def main(argv=None) -> int:
     import torch
 
-    from human_motion import eval_nets as E
     from style_gen_node.blend import blend_embeddings
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C
     from .protocol import generate_set, select_actions
+    from .scores import load_judges, style_hits
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
-    ap.add_argument("--judges", type=Path, nargs="+", default=[Path("models/eval/motion_eval_net.pt"),
-                                                              Path("models/eval/judge_gru/motion_eval_net.pt")])
+    ap.add_argument("--judges", type=Path, nargs="+", default=list(JUDGES))
     ap.add_argument("--actions", type=int, default=64)
     ap.add_argument("--weights", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     ap.add_argument("--guidance", type=float, default=1.0)
@@ -58,17 +59,16 @@ def main(argv=None) -> int:
     emb = lambda key: bundle.style_embedding(bundle.normalize(index.data(key).features)).cpu()  # noqa: E731
     ea = {x.exemplar: emb(x.exemplar) for x in actions}
     eb = {c.key: emb(c.key) for c in second}
-    judges = [E.load_eval_net(j) for j in a.judges if j.is_file()]
+    judges = load_judges(a.judges)
     rows = []
     for w in a.weights:
         by_action = {id(x): blend_embeddings([ea[x.exemplar], eb[c.key]], [w, 1.0 - w]) for x, c in zip(actions, second)}
         gen = generate_set(bundle, index, actions, a.guidance, a.steps, embed=lambda x: by_action[id(x)])
         row = {"weight_A": w}
+        feats = [g["features"] for g in gen]
         for k, (net, ck) in enumerate(judges, start=1):
-            styles = list(ck["styles"])
-            pred = E.score_clips(net, [g["features"] for g in gen])["style_logits"].argmax(-1)
-            row[f"towards_A_judge{k}"] = float(np.mean([p == styles.index(x.target_style) for p, x in zip(pred, actions)]))
-            row[f"towards_B_judge{k}"] = float(np.mean([p == styles.index(c.style) for p, c in zip(pred, second)]))
+            row[f"towards_A_judge{k}"] = style_hits(net, ck, feats, [x.target_style for x in actions])
+            row[f"towards_B_judge{k}"] = style_hits(net, ck, feats, [c.style for c in second])
         rows.append(row)
         print(f"[blend_eval] w_A {w:.2f}: " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in row.items() if k != "weight_A"),
               flush=True)

@@ -16,22 +16,23 @@ from pathlib import Path
 
 import numpy as np
 
+from .scores import JUDGES
+
 
 def main(argv=None) -> int:
     import torch
 
-    from human_motion import eval_nets as E
     from human_motion.features import joints_from_features
     from human_motion.parts import LEG_JOINTS, UPPER_JOINTS, compose
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C
     from .protocol import generate_set, select_actions
+    from .scores import load_judges, style_hits
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model-dir", type=Path, default=Path("models/generator"))
-    ap.add_argument("--judges", type=Path, nargs="+", default=[Path("models/eval/motion_eval_net.pt"),
-                                                              Path("models/eval/judge_gru/motion_eval_net.pt")])
+    ap.add_argument("--judges", type=Path, nargs="+", default=list(JUDGES))
     ap.add_argument("--actions", type=int, default=64)
     ap.add_argument("--guidance", type=float, default=1.0)
     ap.add_argument("--steps", type=int, default=20)
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
     content = [index.data(x.content).features[:x.frames].astype(np.float64) for x in actions]
     sets = {"content": content, "whole body": [g["features"].astype(np.float64) for g in gen],
             "upper body only": [compose(c, g["features"].astype(np.float64), "upper") for c, g in zip(content, gen)]}
-    judges = [E.load_eval_net(j) for j in a.judges if j.is_file()]
+    judges = load_judges(a.judges)
 
     def err(f, c, joints):
         jf, jc = joints_from_features(f), joints_from_features(c)
@@ -58,9 +59,7 @@ def main(argv=None) -> int:
         row = {"set": name, "leg_error_m": float(np.mean([err(f, c, list(LEG_JOINTS)) for f, c in zip(feats, content)])),
                "upper_error_m": float(np.mean([err(f, c, list(UPPER_JOINTS)) for f, c in zip(feats, content)]))}
         for k, (net, ck) in enumerate(judges, start=1):
-            styles = list(ck["styles"])
-            pred = E.score_clips(net, [f.astype(np.float32) for f in feats])["style_logits"].argmax(-1)
-            row[f"SRA_judge{k}"] = float(np.mean([p == styles.index(x.target_style) for p, x in zip(pred, actions)]))
+            row[f"SRA_judge{k}"] = style_hits(net, ck, feats, [x.target_style for x in actions])
         rows.append(row)
         print(f"[parts_eval] {name}: " + ", ".join(f"{k} {v:.4f}" for k, v in row.items() if k != "set"), flush=True)
     res = {"actions": len(actions), "guidance": a.guidance, "steps": a.steps, "rows": rows, "wall_s": time.time() - t0}

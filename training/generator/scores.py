@@ -73,3 +73,23 @@ def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Act
     return {"FMD": E.fmd(sc["embedding"], real_emb) if real_emb is not None else float("nan"), "CRA": sc["CRA"],
             "SRA": sc["SRA"],
             "SRA_content_style": sc["SRA_content_style"]}
+
+
+JUDGES = (Path("models/eval/motion_eval_net.pt"), Path("models/eval/judge_gru/motion_eval_net.pt"))
+
+
+def load_judges(paths=JUDGES) -> list[tuple]:
+    """(net, checkpoint) of every judge checkpoint that exists (judge 1 = the conv evaluation network)."""
+    from human_motion import eval_nets as E
+
+    return [E.load_eval_net(p) for p in paths if Path(p).is_file()]
+
+
+def style_hits(net, ck: dict, feats: list[np.ndarray], style_names: list[str]) -> float:
+    """Share of motions whose style the judge recognises as the given one (clip level, as SRA)."""
+    from human_motion import eval_nets as E
+
+    styles = list(ck["styles"])
+    pred = E.score_clips(net, [np.asarray(f, dtype=np.float32) for f in feats])["style_logits"].argmax(-1)
+    return float(np.mean([p == styles.index(s) for p, s in zip(pred, style_names)]))
+
