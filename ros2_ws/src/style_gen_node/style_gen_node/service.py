@@ -167,7 +167,7 @@ class GeneratorService:
             user_map = path.with_suffix(".joints.json")
             try:
                 mapping = B.pick_mapping(head, user_map if user_map.is_file() else None)
-                scale, up = (0.01, "y") if mapping.dataset == "bandai_namco" else B.detect_units_and_up(head, mapping)
+                scale, up = B.detect_units_and_up(head, mapping)  # the data set's own files: cm, y up (tested)
             except ValueError as e:
                 raise RequestError(f"{role} BVH {path}: {e}" + ("" if user_map.is_file() else
                                    f" in {user_map.name} beside it")) from e
