@@ -7,7 +7,7 @@ Layers, bottom to top (a module may import its own layer's packages and those be
     1  g1_robot, human_motion              the robot table / model / reference type; the human-motion library
     2  style_msgs, unitree_hg, styleg1_ros the ROS contract: messages, topic table, run_node, parameters
     3  cores: style_gen_node, retarget_node, tracker_node, g1_sim_bridge, g1_hw_bridge (all but the node modules)
-    4  node modules: <package>.node, g1_sim_bridge.pose_commander
+    4  node modules: <package>.node, g1_sim_bridge.pose_commander, g1_sim_bridge.unitree_sim
     5  styleg1_bringup                     the launcher, the demo, bag analysis
 
 Rules: a core never imports rclpy or the ROS layer's node-facing modules, nor a node module; nothing below the
@@ -27,7 +27,7 @@ LAYER = {"styleg1_common": 0, "g1_robot": 1, "human_motion": 1, "style_msgs": 2,
          "style_gen_node": 3, "retarget_node": 3, "tracker_node": 3, "g1_sim_bridge": 3, "g1_hw_bridge": 3,
          "styleg1_bringup": 5}
 NODE_MODULES = {"style_gen_node.node", "retarget_node.node", "tracker_node.node", "g1_sim_bridge.node",
-                "g1_sim_bridge.pose_commander"}
+                "g1_sim_bridge.pose_commander", "g1_sim_bridge.unitree_sim", "g1_hw_bridge.node"}
 # the ROS runtime: allowed only in the ROS layer, node modules and the launcher
 ROS_RUNTIME = ("rclpy", "rcl_interfaces")
 # packages a layer-1 package must not import from each other (independent libraries)

@@ -14,6 +14,6 @@ setup(
     zip_safe=True,
     maintainer="StyleG1 developers",
     maintainer_email="dev@styleg1.org",
-    description="The G1 hardware path: Unitree hg low-level messages packed and CRC-checked as the robot does.",
+    description="The G1 hardware path: the hardware bridge node and its safety machine over Unitree hg low-level messages, packed and CRC-checked as the robot does.",
     license="Apache-2.0",
 )

@@ -22,6 +22,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/RetargetMotion.srv"
   "srv/ResetSim.srv"
   "srv/Perturb.srv"
+  "srv/SetPhase.srv"
   "action/TrackReference.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
 )

@@ -10,7 +10,8 @@ Phases follow Unitree's deployment practice (zero torque -> damping -> a timed i
   state, or a policy target that is non-finite or outside the joint limits (such a target is never sent);
 * every command is clamped: positions to the joint limits, gains to [0, ``max_kp``] / [0, ``max_kd``], the
   feed-forward torque to the effort limit;
-* the policy's targets must keep coming: older than ``policy_timeout_s`` -> HOLD at the default pose.
+* the policy's targets must keep coming: older than ``policy_timeout_s`` -> HOLD at the last pose it commanded
+  (never a jump back to the default pose).
 
 Joint order is the robot table's (``g1_robot.JOINT_NAMES``), which is Unitree's motor order 0-28; the node maps it
 through ``g1_robot.UNITREE_MOTOR_INDEX`` into the 35 ``motor_cmd`` slots.
@@ -79,7 +80,11 @@ class SafetyStateMachine:
         self.q = np.zeros(NUM_JOINTS)
         self.dq = np.zeros(NUM_JOINTS)
         self._stand_from: tuple[float, np.ndarray] | None = None
+        self.hold_pose = self.table.default_pose.copy()  # what HOLD holds: the default pose, or where a
+        # simulator placed the robot (``placed``)
         self._targets: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_policy_q: np.ndarray | None = None
+        self._policy_since = 0.0
 
     # ------------------------------------------------------------------ inputs
     def request(self, phase: Phase, t: float) -> tuple[bool, str]:
@@ -124,7 +129,20 @@ class SafetyStateMachine:
             self.fault(t, f"policy target outside the joint limits (joints {np.flatnonzero(out).tolist()[:5]})")
             return False
         self._targets = (t, q, kp, kd)
+        self._last_policy_q = q
         return True
+
+    def placed(self, t: float, q, policy: bool = False) -> None:
+        """A simulator put the robot standing in the pose ``q`` (a reset, which no real robot has): HOLD that
+        pose, or go straight on to POLICY when ``policy`` (the sim-to-sim path, where the trial that asked for
+        the reset commands the robot from its first state on, as on the direct simulated bridge)."""
+        q = np.asarray(q, dtype=np.float64)
+        self.q = q.copy()
+        self.hold_pose = self.table.clamp(q)
+        self.state_t = t
+        self._enter(Phase.HOLD, t, "placed by the simulator")
+        if policy:
+            self._enter(Phase.POLICY, t, "placed by the simulator, policy requested with the reset")
 
     def fault(self, t: float, why: str) -> None:
         self.faults.append((t, why))
@@ -147,15 +165,19 @@ class SafetyStateMachine:
             a = min(1.0, max(0.0, (t - t0) / self.cfg.stand_up_s))
             s = a * a * (3 - 2 * a)  # smoothstep: zero velocity at both ends
             if a >= 1.0:
+                self.hold_pose = self.table.default_pose.copy()
                 self._enter(Phase.HOLD, t, "stand-up done")
             return self._pd(q0 + s * (self.table.default_pose - q0), self.kp_hold, self.kd_hold)
         if self.phase == Phase.POLICY:
-            if self._targets is None or t - self._targets[0] > self.cfg.policy_timeout_s:
+            # the policy has policy_timeout_s from the switch for its first target (held meanwhile), and as long
+            # between any two
+            last = self._targets[0] if self._targets is not None else self._policy_since
+            if t - last > self.cfg.policy_timeout_s:
                 self._enter(Phase.HOLD, t, "policy silent")
-            else:
+            elif self._targets is not None:
                 _, q, kp, kd = self._targets
                 return self._pd(q, kp, kd)
-        return self._pd(self.table.default_pose, self.kp_hold, self.kd_hold)
+        return self._pd(self.hold_pose, self.kp_hold, self.kd_hold)
 
     def _pd(self, q, kp, kd) -> MotorCommand:
         z = np.zeros(NUM_JOINTS)
@@ -167,4 +189,8 @@ class SafetyStateMachine:
             self._stand_from = (t, self.table.clamp(self.q.copy()))
         if phase == Phase.POLICY:
             self._targets = None  # only targets that arrive from now on
+            self._policy_since = t
+        if phase == Phase.HOLD and self.phase == Phase.POLICY:
+            # the policy went silent or was stopped: hold the last pose it commanded, not a jump to the default
+            self.hold_pose = self.table.clamp(self._last_policy_q if self._last_policy_q is not None else self.q)
         self.phase, self.reason = phase, why

@@ -21,8 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Quaternion, Vector3
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -31,21 +29,16 @@ from sensor_msgs.msg import Imu, JointState
 from style_msgs.msg import FootContacts, JointTargets, RobotState
 from style_msgs.srv import Perturb, ResetSim
 
-from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES
-from styleg1_common.geometry import wxyz_to_xyzw, xyzw_to_wxyz
+from g1_robot import CONTROL_PERIOD_S
+from styleg1_common.geometry import xyzw_to_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
-from styleg1_ros.messages import reference_from_msg
+from styleg1_ros.messages import ground_truth_messages, reference_from_msg, state_messages
 from styleg1_ros.params import declare_options, option
 from styleg1_ros.realtime import freeze_heap, parse_priority, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
 
-
-
-def to_stamp(t: float) -> Time:
-    sec, nsec = divmod(int(round(t * 1e9)), 1_000_000_000)
-    return Time(sec=sec, nanosec=nsec)
 
 
 def percentiles_ms(values_s) -> dict:
@@ -95,6 +88,38 @@ class TickStats:
                 "p50_ms": pe.get("p50_ms"), "p99_ms": pe.get("p99_ms"), "max_ms": pe.get("max_ms"),
                 "publications": pe.get("n", 0) + 1,
                 "lag_p50_ms": lag.get("p50_ms"), "lag_p99_ms": lag.get("p99_ms"), "lag_max_ms": lag.get("max_ms")}
+
+
+def apply_reset(sim: G1Sim, req: ResetSim.Request) -> str:
+    """Serve a ResetSim request on a simulator (this bridge, and the simulated robot behind Unitree's topics);
+    InvalidPose / ValueError when refused. Returns what was done."""
+    if req.mode == ResetSim.Request.MODE_DEFAULT:
+        sim.reset_default()
+    elif req.mode == ResetSim.Request.MODE_POSE:
+        p, o = req.root_pose.position, req.root_pose.orientation
+        sim.reset([p.x, p.y, p.z], xyzw_to_wxyz([o.x, o.y, o.z, o.w]), req.joint_positions,
+                  joint_names=list(req.joint_names) or None, place_on_ground=req.place_on_ground)
+    elif req.mode == ResetSim.Request.MODE_REFERENCE_FRAME:
+        pose = reference_from_msg(req.reference, min_frames=1).frame_pose(req.frame)
+        sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
+                  root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, place_on_ground=req.place_on_ground)
+    else:
+        raise InvalidPose(f"unknown reset mode {req.mode}")
+    if req.randomize:
+        sim.randomize(int(req.seed))
+    return f"reset to mode {req.mode}" + (f", randomization seed {req.seed}" if req.randomize else "")
+
+
+def apply_perturb(sim: G1Sim, req: Perturb.Request, res: Perturb.Response, log) -> Perturb.Response:
+    try:
+        sim.push([req.force.x, req.force.y, req.force.z], [req.torque.x, req.torque.y, req.torque.z],
+                 req.duration_s, req.body)
+    except ValueError as e:
+        res.success, res.message = False, f"perturbation refused: {e}"
+        log.error(res.message)
+        return res
+    res.success, res.message = True, f"pushing {req.body or 'pelvis'} for {req.duration_s:.2f} s"
+    return res
 
 
 @dataclass
@@ -212,21 +237,7 @@ class G1BridgeNode(Node):
     def on_reset(self, req: ResetSim.Request, res: ResetSim.Response) -> ResetSim.Response:
         with self.lock:
             try:
-                if req.mode == ResetSim.Request.MODE_DEFAULT:
-                    self.sim.reset_default()
-                elif req.mode == ResetSim.Request.MODE_POSE:
-                    p, o = req.root_pose.position, req.root_pose.orientation
-                    self.sim.reset([p.x, p.y, p.z], xyzw_to_wxyz([o.x, o.y, o.z, o.w]), req.joint_positions,
-                                   joint_names=list(req.joint_names) or None, place_on_ground=req.place_on_ground)
-                elif req.mode == ResetSim.Request.MODE_REFERENCE_FRAME:
-                    pose = reference_from_msg(req.reference, min_frames=1).frame_pose(req.frame)
-                    self.sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
-                                   root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel,
-                                   place_on_ground=req.place_on_ground)
-                else:
-                    raise InvalidPose(f"unknown reset mode {req.mode}")
-                if req.randomize:
-                    self.sim.randomize(int(req.seed))
+                res.message = apply_reset(self.sim, req)
             except (InvalidPose, ValueError) as e:
                 res.success, res.message = False, f"reset refused: {e}"
                 self.get_logger().error(res.message)
@@ -235,22 +246,13 @@ class G1BridgeNode(Node):
             self.reset_count += 1
             self._reanchor(time.perf_counter())
             res.success, res.reset_count = True, self.reset_count
-            res.message = f"reset to mode {req.mode}" + (f", randomization seed {req.seed}" if req.randomize else "")
             self.get_logger().info(res.message)
             self.publish_all()
             return res
 
     def on_perturb(self, req: Perturb.Request, res: Perturb.Response) -> Perturb.Response:
         with self.lock:
-            try:
-                self.sim.push([req.force.x, req.force.y, req.force.z], [req.torque.x, req.torque.y, req.torque.z],
-                              req.duration_s, req.body)
-            except ValueError as e:
-                res.success, res.message = False, f"perturbation refused: {e}"
-                self.get_logger().error(res.message)
-                return res
-            res.success, res.message = True, f"pushing {req.body or 'pelvis'} for {req.duration_s:.2f} s"
-            return res
+            return apply_perturb(self.sim, req, res, self.get_logger())
 
     # ------------------------------------------------------------------ outputs
     def _announce(self) -> None:
@@ -269,55 +271,18 @@ class G1BridgeNode(Node):
     def publish_all(self) -> None:
         st = self.sim.state()
         gt = self.sim.ground_truth()
-        stamp = to_stamp(st.sim_time)
-        names = list(JOINT_NAMES)
-        quat = Quaternion()
-        quat.x, quat.y, quat.z, quat.w = (float(v) for v in wxyz_to_xyzw(st.imu_quat_wxyz))
-        gyro = Vector3(x=float(st.imu_gyro[0]), y=float(st.imu_gyro[1]), z=float(st.imu_gyro[2]))
-        acc = Vector3(x=float(st.imu_acc[0]), y=float(st.imu_acc[1]), z=float(st.imu_acc[2]))
-
-        msg = RobotState()
-        msg.header.stamp, msg.header.frame_id = stamp, "pelvis"
-        msg.status, msg.status_text = int(st.status), st.status_text
-        msg.sim_step, msg.last_target_sequence = int(st.sim_step), int(st.last_target_sequence)
-        msg.reset_count = self.reset_count
-        msg.joint_names = names
-        msg.joint_positions = st.joint_pos.tolist()
-        msg.joint_velocities = st.joint_vel.tolist()
-        msg.joint_efforts = st.joint_effort.tolist()
-        msg.imu_orientation, msg.imu_angular_velocity, msg.imu_linear_acceleration = quat, gyro, acc
+        msg, js, imu = state_messages(st.sim_time, st.joint_pos, st.joint_vel, st.joint_effort, st.imu_quat_wxyz,
+                                      st.imu_gyro, st.imu_acc, status=int(st.status), status_text=st.status_text,
+                                      sim_step=st.sim_step, last_target_sequence=st.last_target_sequence,
+                                      reset_count=self.reset_count)
         self.pub_state.publish(msg)
-
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = names
-        js.position, js.velocity, js.effort = msg.joint_positions, msg.joint_velocities, msg.joint_efforts
         self.pub_js.publish(js)
-
-        imu = Imu()
-        imu.header.stamp, imu.header.frame_id = stamp, "imu_in_pelvis"
-        imu.orientation, imu.angular_velocity, imu.linear_acceleration = quat, gyro, acc
         self.pub_imu.publish(imu)
-
-        od = Odometry()
-        od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, "world", "pelvis"
-        p = od.pose.pose.position
-        p.x, p.y, p.z = (float(v) for v in gt.base_pos)
-        o = od.pose.pose.orientation
-        o.x, o.y, o.z, o.w = (float(v) for v in wxyz_to_xyzw(gt.base_quat_wxyz))
-        rot = self.sim.data.xmat[self.sim.idx.root_body].reshape(3, 3)
-        v_b, w_b = rot.T @ gt.base_lin_vel_world, rot.T @ gt.base_ang_vel_world  # twist in the child frame
-        od.twist.twist.linear = Vector3(x=float(v_b[0]), y=float(v_b[1]), z=float(v_b[2]))
-        od.twist.twist.angular = Vector3(x=float(w_b[0]), y=float(w_b[1]), z=float(w_b[2]))
+        od, fc = ground_truth_messages(st.sim_time, gt.base_pos, gt.base_quat_wxyz, *gt.twist_body, gt.foot_contact,
+                                       gt.foot_force)
         self.pub_gt.publish(od)
-
-        fc = FootContacts()
-        fc.header.stamp = stamp
-        fc.left, fc.right = bool(gt.foot_contact[0]), bool(gt.foot_contact[1])
-        fc.left_normal_force, fc.right_normal_force = float(gt.foot_force[0]), float(gt.foot_force[1])
         self.pub_contacts.publish(fc)
-
-        self.pub_clock.publish(Clock(clock=stamp))
+        self.pub_clock.publish(Clock(clock=msg.header.stamp))
 
     # ------------------------------------------------------------------ realtime loop
     def _realtime_loop(self) -> None:

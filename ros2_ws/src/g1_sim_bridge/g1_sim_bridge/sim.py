@@ -61,6 +61,7 @@ class JointTargetsCmd:
     kp: np.ndarray
     kd: np.ndarray
     sequence: int = 0
+    tau: np.ndarray | None = None  # N m feed-forward per joint (a motor driver's tau; None = 0)
 
 
 @dataclass
@@ -91,6 +92,12 @@ class GroundTruth:
     base_ang_vel_world: np.ndarray
     foot_contact: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))
     foot_force: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    base_rot: np.ndarray = field(default_factory=lambda: np.eye(3))  # pelvis -> world
+
+    @property
+    def twist_body(self) -> tuple[np.ndarray, np.ndarray]:
+        """(linear, angular) velocity of the pelvis in its own frame (nav_msgs/Odometry's twist convention)."""
+        return self.base_rot.T @ self.base_lin_vel_world, self.base_rot.T @ self.base_ang_vel_world
 
 
 class G1Sim:
@@ -188,7 +195,7 @@ class G1Sim:
 
     # ------------------------------------------------------------------ commands
     def set_targets(self, positions, velocities=None, kp=None, kd=None, joint_names: list[str] | None = None,
-                    sequence: int = 0) -> None:
+                    sequence: int = 0, tau=None) -> None:
         """Queue joint targets (applied after the randomised latency). InvalidTargets leaves the old ones."""
         names = list(joint_names) if joint_names else None
         if names is not None and len(names) != len(set(names)):
@@ -199,7 +206,8 @@ class G1Sim:
         kd_ = self._partial(kd, names, self._default_kd, "kd")
         if (kp_ < 0).any() or (kd_ < 0).any():
             raise InvalidTargets("negative PD gains")
-        cmd = JointTargetsCmd(self.table.clamp(q), dq, kp_, kd_, int(sequence))
+        tau_ = None if tau is None or len(tau) == 0 else self._partial(tau, names, np.zeros(NUM_JOINTS), "tau")
+        cmd = JointTargetsCmd(self.table.clamp(q), dq, kp_, kd_, int(sequence), tau_)
         self._last_cmd_step = self._step
         if self.status == SimStatus.STALE_HOLD:
             self._set_status(SimStatus.OK, "targets resumed")
@@ -241,6 +249,8 @@ class G1Sim:
         m.actuator_forcerange[ids, 1] = lim
         safe_kp = np.where(kp > 1e-9, kp, 1.0)
         self.data.ctrl[ids] = cmd.q + np.where(kp > 1e-9, kd * cmd.dq / safe_kp, 0.0)
+        # feed-forward torque beside the PD actuator, within what the motor can give beyond it (effort limit)
+        self.data.qfrc_applied[self.idx.dof_adr] = 0.0 if cmd.tau is None else np.clip(cmd.tau * s, -lim, lim)
         self._applied_seq = cmd.sequence
         self._applied = cmd
 
@@ -408,12 +418,13 @@ class G1Sim:
             mujoco.mj_contactForce(m, d, i, wrench)
             contact[side] = True
             force[side] += abs(wrench[0])
+        rot = d.xmat[self.idx.root_body].reshape(3, 3).copy()
         return GroundTruth(
             sim_time=self.sim_time, base_pos=d.qpos[0:3].copy(), base_quat_wxyz=d.qpos[3:7].copy(),
             base_lin_vel_world=d.qvel[0:3].copy(),
             # the free joint's angular velocity is in the body frame; report it in the world frame
-            base_ang_vel_world=d.xmat[self.idx.root_body].reshape(3, 3) @ d.qvel[3:6],
-            foot_contact=contact, foot_force=force,
+            base_ang_vel_world=rot @ d.qvel[3:6],
+            foot_contact=contact, foot_force=force, base_rot=rot,
         )
 
     # ------------------------------------------------------------------ validation helpers

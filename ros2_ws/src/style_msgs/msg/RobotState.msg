@@ -5,6 +5,7 @@ uint8 STATUS_OK=0
 uint8 STATUS_STALE_HOLD=1   # no joint targets for more than 3 control periods: holding with damping
 uint8 STATUS_FALLEN=2       # the base dropped or tilted beyond the fall thresholds
 uint8 STATUS_DIVERGED=3     # numerical blow-up (NaN/Inf or runaway velocities); the sim was reset
+uint8 STATUS_SAFETY_STOP=4  # hardware bridge: its safety machine damps the motors after a fault (status_text: why)
 uint8 status
 string status_text
 

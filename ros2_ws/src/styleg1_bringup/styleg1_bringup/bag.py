@@ -25,18 +25,22 @@ from styleg1_ros.interfaces import TOPICS
 BAG_VERSION = 8
 
 
-def msg_dir() -> Path:
+MSG_PACKAGES = ("style_msgs", "unitree_hg")  # the workspace's own message packages
+
+
+def msg_dir(package: str = "style_msgs") -> Path:
     from styleg1_common.paths import repo_root
 
-    return repo_root() / "ros2_ws" / "src" / "style_msgs" / "msg"
+    return repo_root() / "ros2_ws" / "src" / package / "msg"
 
 
 @lru_cache(maxsize=1)
 def typestore():
     store = get_typestore(Stores.ROS2_JAZZY)
     types: dict = {}
-    for path in sorted(msg_dir().glob("*.msg")):
-        types.update(get_types_from_msg(path.read_text(), f"style_msgs/msg/{path.stem}"))
+    for package in MSG_PACKAGES:
+        for path in sorted(msg_dir(package).glob("*.msg")):
+            types.update(get_types_from_msg(path.read_text(), f"{package}/msg/{path.stem}"))
     store.register(types)
     return store
 

@@ -34,9 +34,23 @@ from styleg1_bringup.recorder import MATCHED_LINE
 
 DEFAULT_CONTENT = "walk"
 DEFAULT_STYLE = "proud"
-NODES = ("trial_recorder", "g1_sim_bridge", "style_gen_node", "retarget_node", "tracker_node")
+# the robot behind /g1/*: the simulated bridge, or the hardware bridge in front of the simulated robot that
+# speaks Unitree's lowcmd / lowstate (the path a real G1 takes, proven sim-to-sim)
+ROBOT_NODES = {"sim": ("g1_sim_bridge",), "unitree-sim": ("unitree_sim", "g1_hw_bridge")}
+GRAPH_NODES = ("style_gen_node", "retarget_node", "tracker_node")
+NODES = ("trial_recorder", *ROBOT_NODES["sim"], *GRAPH_NODES)
+
+
+def nodes_for(robot: str) -> tuple[str, ...]:
+    if robot not in ROBOT_NODES:
+        raise ValueError(f"unknown robot {robot!r}; expected one of {sorted(ROBOT_NODES)}")
+    return ("trial_recorder", *ROBOT_NODES[robot], *GRAPH_NODES)
+
+
 # the processes each stage cannot do without (the recorder is needed throughout: no bag, no trial)
-NEEDS = {"generate": ("style_gen_node",), "retarget": ("retarget_node",), "track": ("g1_sim_bridge", "tracker_node")}
+def needs(robot: str) -> dict[str, tuple[str, ...]]:
+    return {"generate": ("style_gen_node",), "retarget": ("retarget_node",),
+            "track": (*ROBOT_NODES[robot], "tracker_node")}
 
 
 def resolve_motion(name_or_path: str) -> str:
@@ -63,9 +77,13 @@ class TrialOutcome:
 class MainJob:
     """The five-process graph of the main job, kept up across trials."""
 
-    def __init__(self, out: Path, realtime: bool = False, node_args: dict[str, list[str]] | None = None):
+    def __init__(self, out: Path, realtime: bool = False, node_args: dict[str, list[str]] | None = None,
+                 robot: str = "sim"):
         self.out = Path(out)
         self.mode = "realtime" if realtime else "lockstep"
+        self.robot = robot
+        self.nodes = nodes_for(robot)
+        self.needs = needs(robot)
         self.node_args = node_args or {}
         self.graph = Graph(self.out / "logs")
         self.client = None
@@ -81,6 +99,13 @@ class MainJob:
         if name == "g1_sim_bridge":
             return python_module(name, "g1_sim_bridge.node",
                                  *ros_params(mode=self.mode, stats_out=self.out / "bridge_stats.json"), *extra)
+        if name == "unitree_sim":
+            return python_module(name, "g1_sim_bridge.unitree_sim",
+                                 *ros_params(mode=self.mode, stats_out=self.out / "unitree_sim_stats.json"), *extra)
+        if name == "g1_hw_bridge":
+            return python_module(name, "g1_hw_bridge.node",
+                                 *ros_params(mode=self.mode, sim_reset=True, stats_out=self.out / "hw_bridge_stats.json"),
+                                 *extra)
         module = {"style_gen_node": "style_gen_node.node", "retarget_node": "retarget_node.node",
                   "tracker_node": "tracker_node.node"}[name]
         if name == "tracker_node":
@@ -98,7 +123,7 @@ class MainJob:
 
         t = time.monotonic()
         self._start_recorder()
-        for name in NODES[1:]:
+        for name in self.nodes[1:]:
             self.graph.start(self.spec(name), wait_ready=120)
         if not self.graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 60):
             raise RuntimeError("the recorder received nothing from the bridge")
@@ -130,13 +155,13 @@ class MainJob:
             self.client.call(GenerateMotion, "/style_gen/generate", GenerateMotion.Request(), timeout=60, resend_after=2.0)
         elif name == "retarget_node":
             self.client.call(RetargetMotion, "/retarget/retarget", RetargetMotion.Request(), timeout=60, resend_after=2.0)
-        elif name == "g1_sim_bridge":
+        elif name in ROBOT_NODES[self.robot]:
             self.client.call(ResetSim, "/g1/reset", ResetSim.Request(mode=ResetSim.Request.MODE_DEFAULT), timeout=60,
                              resend_after=2.0)
 
     def dead(self, needed: tuple[str, ...] | None = None) -> str | None:
         """Why a stage needing ``needed`` (+ the recorder; default: every node) cannot go on, or None."""
-        want = set(NODES if needed is None else (*needed, "trial_recorder"))
+        want = set(self.nodes if needed is None else (*needed, "trial_recorder"))
         d = {n: c for n, c in self.graph.dead().items() if n in want}
         return ("node(s) died: " + ", ".join(f"{n} (exit code {c})" for n, c in d.items())) if d else None
 
@@ -144,7 +169,7 @@ class MainJob:
         if self.client is not None:
             self.client.close()
             self.client = None
-        return self.graph.stop(order=["tracker_node", "g1_sim_bridge", "retarget_node", "style_gen_node",
+        return self.graph.stop(order=["tracker_node", *ROBOT_NODES[self.robot], "retarget_node", "style_gen_node",
                                       "trial_recorder"])
 
     def __enter__(self) -> "MainJob":
@@ -169,7 +194,7 @@ class MainJob:
         stage = "generate"
 
         def abort() -> str | None:
-            return self.dead(NEEDS[stage])
+            return self.dead(self.needs[stage])
 
         try:
             self.stage = stage
@@ -253,11 +278,13 @@ def run(args: argparse.Namespace) -> dict:
     out.mkdir(parents=True, exist_ok=False)
     t_all = time.monotonic()
     summary: dict = {"content": args.content, "style": args.style, "guidance_scale": args.guidance, "seed": args.seed,
+                     "robot": getattr(args, "robot", "sim"),
                      "clock_mode": "realtime" if args.realtime else "lockstep", "success": False, "reason": ""}
     timings: dict = {}
     o = TrialOutcome(False, "")
     try:
-        with MainJob(out, realtime=args.realtime, node_args=getattr(args, "node_args", None)) as job:
+        with MainJob(out, realtime=args.realtime, node_args=getattr(args, "node_args", None),
+                     robot=getattr(args, "robot", "sim")) as job:
             try:
                 timings["start_graph_s"] = job.start()
                 o = job.trial(args.content, args.style, args.guidance, args.seed, args.steps, args.duration,
@@ -288,6 +315,10 @@ def run(args: argparse.Namespace) -> dict:
     stats = json.loads(bridge.read_text()) if bridge.is_file() else {}
     summary["bridge"] = {k: stats.get(k) for k in ("mode", "sim_time_s", "commands", "rejected", "cpu_share", "ticks",
                                                    "state_to_command")}
+    for name in ("hw_bridge", "unitree_sim"):
+        f = out / f"{name}_stats.json"
+        if f.is_file():
+            summary[name] = json.loads(f.read_text())
     tracker = out / "tracker_stats.json"
     tstats = json.loads(tracker.read_text()) if tracker.is_file() else {}
     if tstats.get("trials"):
@@ -305,6 +336,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--steps", type=int, default=0, help="DDIM steps (0: the node default, 20)")
     ap.add_argument("--duration", type=float, default=0.0, help="seconds of motion (0: the content's length, <= 10 s)")
     ap.add_argument("--realtime", action="store_true", help="bridge paced to the wall clock instead of lockstep")
+    ap.add_argument("--robot", choices=sorted(ROBOT_NODES), default="sim",
+                    help="sim: the simulated bridge; unitree-sim: the hardware bridge (g1_hw_bridge) in front of a "
+                         "simulated G1 speaking Unitree's lowcmd / lowstate, i.e. the real robot's path")
     ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--strict", action="store_true", help="exit 1 when the trial fails (default: 0 once the report is written)")
@@ -318,7 +352,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         if not args.params_file.is_file():
             ap.error(f"--params-file {args.params_file}: no such file")
         file_args = ["--ros-args", "--params-file", str(args.params_file.resolve())]
-        args.node_args = {n: list(file_args) for n in NODES[1:]}
+        args.node_args = {n: list(file_args) for n in nodes_for(args.robot)[1:]}
     return args
 
 

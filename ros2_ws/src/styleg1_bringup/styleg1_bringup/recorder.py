@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from styleg1_bringup.bag import BagWriter
-from styleg1_ros.interfaces import CLOCK_MODES, STREAM_DEPTH, TOPICS
+from styleg1_ros.interfaces import CLOCK_MODES, RECORDED_TOPICS, STREAM_DEPTH, TOPICS
 from styleg1_ros.run import Spin, run_node
 
 MATCHED_LINE = "STYLEG1_MATCHED"
@@ -59,7 +59,9 @@ class Recorder(Node):
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="trial_recorder", description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="bag folder to create")
-    ap.add_argument("--topics", nargs="*", default=sorted(TOPICS), help="topics to record")
+    ap.add_argument("--topics", nargs="*", default=list(RECORDED_TOPICS),
+                    help="topics to record (default: every topic of the interface table but the 500 Hz low-level "
+                         "streams)")
     ap.add_argument("--wait-publishers", nargs="*", default=[],
                     help=f"print '{MATCHED_LINE}' once a message arrived on each of these topics")
     ap.add_argument("--flush-period", type=float, default=0.5)

@@ -19,6 +19,7 @@ class TopicSpec:
     reliable: bool = True
     transient_local: bool = False
     control: bool = False    # a control-loop stream: best effort, keep last, shallow in realtime (see below)
+    record: bool = True      # recorded by default (the 500 Hz low-level streams only when asked for)
 
     def qos(self, mode: str = "lockstep", depth: int | None = None):
         """The QoS of this topic for a clock mode ("lockstep" or "realtime").
@@ -73,6 +74,12 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec("/g1/ground_truth", "nav_msgs/msg/Odometry", depth=STREAM_DEPTH),
     TopicSpec("/g1/contacts", "style_msgs/msg/FootContacts", depth=STREAM_DEPTH),
     TopicSpec("/clock", "rosgraph_msgs/msg/Clock", depth=STREAM_DEPTH),
+    # the hardware path (g1_hw_bridge <-> a G1 or the simulated robot behind Unitree's topics): 500 Hz streams
+    # named as Unitree's ROS 2 interface names them (DDS rt/lowcmd, rt/lowstate)
+    TopicSpec("lowcmd", "unitree_hg/msg/LowCmd", depth=STREAM_DEPTH, control=True, record=False),
+    TopicSpec("lowstate", "unitree_hg/msg/LowState", depth=STREAM_DEPTH, control=True, record=False),
+    TopicSpec("lowcmd/dry_run", "unitree_hg/msg/LowCmd", depth=STREAM_DEPTH, record=False),
+    TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", depth=100),
 )}
 
 SERVICES = {
@@ -80,7 +87,10 @@ SERVICES = {
     "/retarget/retarget": "style_msgs/srv/RetargetMotion",
     "/g1/reset": "style_msgs/srv/ResetSim",
     "/g1/perturb": "style_msgs/srv/Perturb",
+    "/g1/hw/phase": "style_msgs/srv/SetPhase",      # g1_hw_bridge: the safety state machine
+    "/g1/sim/reset": "style_msgs/srv/ResetSim",     # the simulated robot behind lowcmd / lowstate (no real G1 has it)
 }
 ACTIONS = {"/tracker/track": "style_msgs/action/TrackReference"}
 
+RECORDED_TOPICS = tuple(sorted(n for n, t in TOPICS.items() if t.record))
 BRIDGE_TOPICS = ("/g1/state", "/g1/joint_states", "/g1/imu", "/g1/ground_truth", "/g1/contacts", "/clock")

@@ -118,3 +118,68 @@ def reference_from_msg(m, min_frames: int = 2) -> G1Reference:
         feasibility=feasibility_from_msg(m.feasibility) if hasattr(m, "feasibility") else None,
     )
     return ref.checked(min_frames)
+
+
+# ---------------------------------------------------------------------- robot state out (both bridges)
+def to_stamp(t: float):
+    """Seconds on the bridge's clock -> builtin_interfaces/Time."""
+    from builtin_interfaces.msg import Time
+
+    sec, nsec = divmod(int(round(t * 1e9)), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def state_messages(t: float, q, dq, effort, quat_wxyz, gyro, acc, *, status: int = 0, status_text: str = "ok",
+                   sim_step: int = 0, last_target_sequence: int = 0, reset_count: int = 0):
+    """(RobotState, JointState, Imu) of one proprioceptive sample: what the simulated bridge and the hardware
+    bridge publish on /g1/state, /g1/joint_states and /g1/imu, built once so the two cannot differ."""
+    from geometry_msgs.msg import Quaternion, Vector3
+    from sensor_msgs.msg import Imu, JointState
+    from style_msgs.msg import RobotState
+
+    stamp = to_stamp(t)
+    names = list(JOINT_NAMES)
+    quat = Quaternion()
+    quat.w, quat.x, quat.y, quat.z = (float(v) for v in quat_wxyz)
+    g = Vector3(x=float(gyro[0]), y=float(gyro[1]), z=float(gyro[2]))
+    a = Vector3(x=float(acc[0]), y=float(acc[1]), z=float(acc[2]))
+    msg = RobotState()
+    msg.header.stamp, msg.header.frame_id = stamp, "pelvis"
+    msg.status, msg.status_text = int(status), str(status_text)
+    msg.sim_step, msg.last_target_sequence = int(sim_step), int(last_target_sequence)
+    msg.reset_count = int(reset_count)
+    msg.joint_names = names
+    msg.joint_positions = [float(v) for v in q]
+    msg.joint_velocities = [float(v) for v in dq]
+    msg.joint_efforts = [float(v) for v in effort]
+    msg.imu_orientation, msg.imu_angular_velocity, msg.imu_linear_acceleration = quat, g, a
+    js = JointState()
+    js.header.stamp = stamp
+    js.name = names
+    js.position, js.velocity, js.effort = msg.joint_positions, msg.joint_velocities, msg.joint_efforts
+    imu = Imu()
+    imu.header.stamp, imu.header.frame_id = stamp, "imu_in_pelvis"
+    imu.orientation, imu.angular_velocity, imu.linear_acceleration = quat, g, a
+    return msg, js, imu
+
+
+def ground_truth_messages(t: float, base_pos, base_quat_wxyz, lin_vel_body, ang_vel_body, foot_contact, foot_force):
+    """(Odometry world -> pelvis, twist in the pelvis frame; FootContacts): the simulator's truth topics."""
+    from geometry_msgs.msg import Vector3
+    from nav_msgs.msg import Odometry
+    from style_msgs.msg import FootContacts
+
+    stamp = to_stamp(t)
+    od = Odometry()
+    od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, "world", "pelvis"
+    p = od.pose.pose.position
+    p.x, p.y, p.z = (float(v) for v in base_pos)
+    o = od.pose.pose.orientation
+    o.w, o.x, o.y, o.z = (float(v) for v in base_quat_wxyz)
+    od.twist.twist.linear = Vector3(x=float(lin_vel_body[0]), y=float(lin_vel_body[1]), z=float(lin_vel_body[2]))
+    od.twist.twist.angular = Vector3(x=float(ang_vel_body[0]), y=float(ang_vel_body[1]), z=float(ang_vel_body[2]))
+    fc = FootContacts()
+    fc.header.stamp = stamp
+    fc.left, fc.right = bool(foot_contact[0]), bool(foot_contact[1])
+    fc.left_normal_force, fc.right_normal_force = float(foot_force[0]), float(foot_force[1])
+    return od, fc

@@ -20,6 +20,11 @@ from tracker_node.policy import (PolicyConfig, ProprioHistory, TrackerPolicy, ac
 from tracker_node.reference import ReferenceBank
 
 
+
+# RobotState statuses that end a trial (style_msgs/RobotState STATUS_*): the robot fell, the simulation blew up, or
+# the hardware bridge's safety machine is damping the motors after a fault
+STOP_REASONS = {2: "fall", 3: "diverged", 4: "safety stop"}
+
 class Mode(IntEnum):
     """Mirrors style_msgs/TrackingStatus MODE_*."""
 
@@ -130,9 +135,9 @@ class TrackingController:
         frame = int(np.clip(round(tr * ref.fps), 0, ref.num_frames - 1))
         progress = float(np.clip(tr / ref.duration, 0.0, 1.0)) if ref.duration > 0 else 1.0
         err = float(np.mean(self.errors)) if self.errors else 0.0
-        if robot_status in (2, 3):
+        if robot_status in STOP_REASONS:
             self.mode = Mode.STOPPED
-            reason = "fall" if robot_status == 2 else "diverged"
+            reason = STOP_REASONS[robot_status]
             return StepResult(self.hold(), self.mode, True, False, reason, frame, progress, err)
         values = np.concatenate([quat_wxyz, ang_vel_b, q, dq])
         if not np.isfinite(values).all():
