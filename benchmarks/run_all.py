@@ -5,7 +5,7 @@ import importlib
 import sys
 import traceback
 
-MODULES = ["benchmarks.bench_sim", "benchmarks.bench_bridge", "benchmarks.bench_motion", "benchmarks.bench_retarget", "benchmarks.bench_tracker", "benchmarks.bench_generator", "benchmarks.bench_main_job", "benchmarks.bench_realtime"]
+MODULES = ["benchmarks.bench_sim", "benchmarks.bench_bridge", "benchmarks.bench_motion", "benchmarks.bench_retarget", "benchmarks.bench_tracker", "benchmarks.bench_generator", "benchmarks.bench_main_job", "benchmarks.bench_realtime", "benchmarks.bench_hw_bridge"]
 
 
 def main() -> int:

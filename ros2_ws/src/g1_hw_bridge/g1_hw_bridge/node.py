@@ -47,7 +47,7 @@ from g1_hw_bridge.safety import Phase, SafetyConfig, SafetyStateMachine
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import state_messages
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import freeze_heap, parse_priority, prepare_process, raise_thread_priority
+from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
 
 # RobotState.status per phase: the tracker ends a trial on SAFETY_STOP, and reads HOLD as a bridge not taking its
@@ -78,14 +78,6 @@ class HwBridgeOptions:
                               dynamic=True)
     cpus: list[int] = option([], "pin the bridge process to these CPUs (empty: no pinning)")
     stats_out: Path | None = option(None, "write link / latency / CPU figures (JSON) at exit")
-
-
-def percentiles_ms(values_s) -> dict:
-    if len(values_s) == 0:
-        return {}
-    e = np.asarray(values_s, dtype=np.float64) * 1e3
-    return {"n": int(e.size), "p50_ms": float(np.percentile(e, 50)), "p99_ms": float(np.percentile(e, 99)),
-            "max_ms": float(e.max())}
 
 
 class HwBridgeNode(Node):

@@ -145,6 +145,10 @@ class SafetyStateMachine:
             self._enter(Phase.POLICY, t, "placed by the simulator, policy requested with the reset")
 
     def fault(self, t: float, why: str) -> None:
+        """Damp on a fault; a fault that persists (a robot lying tilted) is recorded once, not at every state."""
+        if self.phase in (Phase.DAMPING, Phase.ZERO_TORQUE) and self.faults and \
+                self.faults[-1][1].split()[0] == why.split()[0]:
+            return  # the same kind of fault again (the tilt of a robot lying there, the next stale period)
         self.faults.append((t, why))
         if self.phase != Phase.ZERO_TORQUE:
             self._enter(Phase.DAMPING, t, f"fault: {why}")

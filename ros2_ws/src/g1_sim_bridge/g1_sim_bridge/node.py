@@ -20,7 +20,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -34,20 +33,11 @@ from styleg1_common.geometry import xyzw_to_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import ground_truth_messages, reference_from_msg, state_messages
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import freeze_heap, parse_priority, prepare_process, raise_thread_priority
+from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
 
-
-
-def percentiles_ms(values_s) -> dict:
-    """p50 / p99 / max in milliseconds of a list of durations in seconds ({} when empty)."""
-    if len(values_s) == 0:
-        return {}
-    e = np.asarray(values_s, dtype=np.float64) * 1e3
-    return {"n": int(e.size), "p50_ms": float(np.percentile(e, 50)), "p99_ms": float(np.percentile(e, 99)),
-            "max_ms": float(e.max())}
 
 
 class TickStats:

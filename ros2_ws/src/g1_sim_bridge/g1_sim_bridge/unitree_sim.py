@@ -40,6 +40,7 @@ from styleg1_common.geometry import rpy_from_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import ground_truth_messages, to_stamp
 from styleg1_ros.params import declare_options, option
+from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
 
 MODE_MACHINE = 5  # the machine type a simulated G1 reports; the bridge echoes whatever the robot sends
@@ -57,6 +58,9 @@ class UnitreeSimOptions:
                                  lo=0.002, hi=1.0)
     gain_set: str = option("stiff", "gains of the initial hold (robot table gain set)")
     randomize_seed: int = option(-1, ">= 0: domain randomisation draw", lo=-1, hi=2**31 - 1)
+    rt_priority: str = option("auto", "realtime: SCHED_FIFO priority of the physics thread (1-99, 'auto' = 20, "
+                              "'off'); falls back to nice -5, then to normal priority where the OS refuses",
+                              dynamic=True)
     stats_out: Path | None = option(None, "write the link figures (JSON) at exit")
 
 
@@ -86,6 +90,8 @@ class UnitreeSimNode(Node):
         self.commands = 0
         self.commands_since_reset = 0
         self._announced_at = -1
+        self.pub_gaps: list[float] = []  # s between lowstate publications (realtime)
+        self._last_pub: float | None = None
         self.crc_errors = 0
         self.refused = 0
         self.lowstates = 0
@@ -164,6 +170,11 @@ class UnitreeSimNode(Node):
                       mode_machine=MODE_MACHINE)
         self.pub_lowstate.publish(self.state_msg)
         self.lowstates += 1
+        if self.args.mode == "realtime":
+            now = time.perf_counter()
+            if self._last_pub is not None and len(self.pub_gaps) < 1_000_000:
+                self.pub_gaps.append(now - self._last_pub)
+            self._last_pub = now
 
     def publish_truth(self) -> None:
         gt = self.sim.ground_truth()
@@ -185,6 +196,7 @@ class UnitreeSimNode(Node):
     # ------------------------------------------------------------------ realtime
     def _paced(self) -> None:
         """Wake at every lowstate period of the wall clock, step the physics up to it, publish."""
+        self.get_logger().info(f"physics thread: {raise_thread_priority(parse_priority(str(self.args.rt_priority)))}")
         with self.lock:
             self._anchor = (time.perf_counter(), self.sim.step_count)
         while not self._stop.is_set():
@@ -216,12 +228,14 @@ class UnitreeSimNode(Node):
         wall = time.monotonic() - self._t_start_wall
         return {"mode": self.args.mode, "sim_time_s": self.sim.sim_time, "lowcmds": self.commands,
                 "lowstates": self.lowstates, "crc_errors": self.crc_errors, "refused": self.refused,
-                "resets": self.epoch, "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9)}
+                "resets": self.epoch, "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9),
+                "lowstate_gap": percentiles_ms(self.pub_gaps)}
 
 
 def main(argv: list[str] | None = None) -> int:
     def build(_args) -> Spin:
         node = UnitreeSimNode()
+        notes = [*prepare_process(), freeze_heap()] if node.args.mode == "realtime" else []
         node.start()
 
         def on_stop() -> int:
@@ -231,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
                 node.args.stats_out.parent.mkdir(parents=True, exist_ok=True)
                 node.args.stats_out.write_text(json.dumps(stats, indent=2))
             return 0
-        return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop)
+        return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop, notes=notes)
     return run_node("unitree_sim", build, argv)
 
 

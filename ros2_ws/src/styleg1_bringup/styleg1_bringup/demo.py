@@ -1,10 +1,13 @@
 """The main job: stylized motion -> G1 reference -> tracked on the simulated G1 -> rosbag2 + report.
 
     python -m styleg1_bringup.demo [--content walk|CLIP|file.bvh] [--style proud|file.bvh] [--guidance 0.5]
-                                   [--seed 0] [--duration 0] [--realtime] [--no-video] [--out runs/demo-...]
+                                   [--seed 0] [--duration 0] [--realtime] [--robot sim|unitree-sim] [--no-video]
+                                   [--out runs/demo-...]
 
 Five nodes run as separate processes over DDS (loopback): style_gen_node, retarget_node, tracker_node,
-g1_sim_bridge (lockstep by default) and the trial recorder. The run folder gets the bag, a plot, an MP4 of
+g1_sim_bridge (lockstep by default) and the trial recorder. ``--robot unitree-sim`` puts the real robot's path in
+the bridge's place: g1_hw_bridge in front of g1_sim_bridge.unitree_sim, a simulated G1 behind Unitree's lowcmd /
+lowstate (six processes). The run folder gets the bag, a plot, an MP4 of
 the G1 and summary.json (success, tracking error, FSF / A_pos / J_pos of the reference and of the executed
 motion, the time of every stage). Content and style are library ids of the shipped generator (``walk``,
 ``proud``; no data set needed), clip names of the data set, or BVH paths. A stage that cannot do its part

@@ -146,3 +146,14 @@ def exit_if_shutdown_hangs(seconds: float = 5.0, code: int = 3) -> None:
     t = threading.Timer(seconds, _bail)
     t.daemon = True
     t.start()
+
+
+def percentiles_ms(values_s) -> dict:
+    """p50 / p99 / max in milliseconds of a list of durations in seconds ({} when empty)."""
+    if len(values_s) == 0:
+        return {}
+    import numpy as np
+
+    e = np.asarray(values_s, dtype=np.float64) * 1e3
+    return {"n": int(e.size), "p50_ms": float(np.percentile(e, 50)), "p99_ms": float(np.percentile(e, 99)),
+            "max_ms": float(e.max())}
