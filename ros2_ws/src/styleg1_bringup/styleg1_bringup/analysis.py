@@ -20,6 +20,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: videos render offscreen
 
 from styleg1_bringup.bag import read_bag  # noqa: E402
+from styleg1_bringup.jsonio import finite_json, write_json  # noqa: E402
 
 
 def trial_series(bag_dir: Path) -> dict[str, np.ndarray]:
@@ -165,7 +166,7 @@ def bag_report(bag_dir: Path, out_dir: Path, video: bool = True) -> dict:
                 rep["video"] = str(render_video(m, out_dir / "g1.mp4"))
             except Exception as e:  # noqa: BLE001 - a missing GL/ffmpeg must not lose the report
                 rep["video"] = f"not rendered: {e}"
-    (out_dir / "report.json").write_text(json.dumps(rep, indent=2, default=str))
+    write_json(out_dir / "report.json", rep)
     return rep
 
 
@@ -178,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--video", type=Path, default=None, help="MP4/GIF of the executed motion")
     args = ap.parse_args(argv)
     if args.report_dir:
-        print(json.dumps(bag_report(args.bag, args.report_dir, not args.no_video), indent=2, default=str))
+        print(finite_json(bag_report(args.bag, args.report_dir, not args.no_video)))
         return 0
     summary = summarize(args.bag)
     m = executed_motion(args.bag)

@@ -31,6 +31,7 @@ from pathlib import Path
 from styleg1_common.paths import data_root
 
 from styleg1_bringup.graph import Graph, NodeSpec, python_module
+from styleg1_bringup.jsonio import write_json
 from styleg1_ros.params import ros_params
 from styleg1_ros.interfaces import BRIDGE_TOPICS
 from styleg1_bringup.recorder import MATCHED_LINE
@@ -326,7 +327,8 @@ def run(args: argparse.Namespace) -> dict:
     tstats = json.loads(tracker.read_text()) if tracker.is_file() else {}
     if tstats.get("trials"):
         summary["tracker_latency"] = tstats["trials"][-1].get("latency")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    write_json(out / "summary.json", summary, reasons={
+        "tracking_error": f"no tracking error: the trial did not track ({summary.get('reason') or 'not started'})"})
     return summary
 
 

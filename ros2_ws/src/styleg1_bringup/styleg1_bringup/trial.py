@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from styleg1_bringup.graph import Graph, python_module
+from styleg1_bringup.jsonio import write_json
 from styleg1_ros.interfaces import BRIDGE_TOPICS, TOPICS
 from styleg1_ros.params import ros_params
 from styleg1_bringup.recorder import MATCHED_LINE
@@ -165,7 +166,7 @@ def run_stand_trial(out: Path, mode: str = "lockstep", duration: float = 10.0, w
 
         result.analysis = summarize(out / "bag")
         plot_trial(out / "bag", out / "trial.png")
-    (out / "summary.json").write_text(json.dumps(asdict(result), indent=2))
+    write_json(out / "summary.json", asdict(result))
     return result
 
 
