@@ -113,18 +113,21 @@ def test_killing_the_bridge_mid_trial_leaves_a_readable_bag(tmp_path):
     assert np.allclose(np.diff(stamps), 0.02, atol=1e-6)
 
 
-def test_a_killed_recorder_leaves_a_bag_that_repairs(tmp_path):
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_killed_recorder_leaves_a_bag_that_repairs(tmp_path, storage):
+    from styleg1_bringup.bag import bag_storage
+
     out = tmp_path / "bag"
     with Graph(tmp_path / "logs") as g:
         g.start(python_module("trial_recorder", "styleg1_bringup.recorder", "--out", out, "--topics", *BRIDGE_TOPICS,
-                              "--wait-publishers", *BRIDGE_TOPICS, "--mode", "realtime"))
+                              "--wait-publishers", *BRIDGE_TOPICS, "--mode", "realtime", "--storage", storage))
         g.start(python_module("g1_sim_bridge", "g1_sim_bridge.node", *ros_params(mode="realtime")))
         assert g.nodes["trial_recorder"].wait_for(MATCHED_LINE, 30)
         time.sleep(2.5)
         g.kill("trial_recorder")
-    assert not (out / "metadata.yaml").exists()
+    assert not (out / "metadata.yaml").exists() and bag_storage(out) == storage
     bag = read_bag(out)  # repairs
-    assert (out / "metadata.yaml").exists()
+    assert (out / "metadata.yaml").exists() and bag_storage(out) == storage
     n = len(bag["/g1/ground_truth"])
     # the recorder commits every 0.5 s (its --flush-period), and the 2.5 s ran after the first message had
     # arrived: at most the last flush interval (+ 0.5 s of scheduling slack) may be lost

@@ -36,3 +36,26 @@ def test_demo_walk_through_the_hardware_path_tracks_like_the_direct_bridge(tmp_p
     diag = json.loads((tmp_path / "unitree-sim" / "summary.json").read_text())["hw_bridge"]
     assert diag["lowstates"] >= diag["lowcmds"]
     assert len(bag["/diagnostics"]) > 0
+    # both demo bags are MCAP that the stock reader (mcap + mcap-ros2-support, not rosbags) decodes entirely
+    for robot in out:
+        counts = decode_with_stock_mcap(tmp_path / robot / "bag")
+        print(f"{robot} bag, stock mcap reader: {sum(counts.values())} messages decoded on {len(counts)} topics")
+        assert counts["/g1/state"] > 400 and counts["/reference"] >= 1 and counts["/tracker/status"] > 400
+
+
+def decode_with_stock_mcap(bag_dir) -> dict[str, int]:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    files = list(bag_dir.glob("*.mcap"))
+    assert len(files) == 1, files
+    counts: dict[str, int] = {}
+    with open(files[0], "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count > 0  # a closed file with its index
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert decoded is not None
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert sum(counts.values()) == summary.statistics.message_count
+    return counts

@@ -1,15 +1,18 @@
 """rosbag2 files for StyleG1 trials, written and read with `rosbags` (no rosbag2 binaries on PyPI).
 
-- `typestore()`: ROS 2 Jazzy types plus the style_msgs definitions, parsed from the package's .msg files.
-- `BagWriter`: writes serialized messages as they came off the wire and commits every `flush_period`
-  seconds, so a recorder killed mid-trial leaves every committed message on disk.
-- `repair_bag()`: a bag without metadata.yaml (writer never closed) is rebuilt from its sqlite file.
-- `read_bag()`: each topic as numpy arrays (one row per message), for metrics and plots.
+- `typestore()`: ROS 2 Jazzy types plus the workspace's message definitions, parsed from the .msg files.
+- `BagWriter`: writes serialized messages as they came off the wire, in MCAP (Jazzy's default storage) or
+  sqlite3, and makes them durable every `flush_period` seconds (MCAP: the open chunk is closed and written;
+  sqlite3: the transaction is committed), so a recorder killed mid-trial leaves every flushed message on disk.
+- `repair_bag()`: a bag without metadata.yaml (writer never closed) is rebuilt from its .mcap (the chunks a
+  killed writer left, read with the stock `mcap` reader) or its .db3 file.
+- `read_bag()`: each topic as numpy arrays (one row per message), for metrics and plots; both storages.
 """
 from __future__ import annotations
 
 import shutil
 import sqlite3
+import struct
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -17,12 +20,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.rosbag2 import Reader, Writer
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from styleg1_ros.interfaces import TOPICS
 
 BAG_VERSION = 8
+STORAGES = ("mcap", "sqlite3")
+DEFAULT_STORAGE = "mcap"
 
 
 MSG_PACKAGES = ("style_msgs", "unitree_hg")  # the workspace's own message packages
@@ -48,9 +53,12 @@ def typestore():
 class BagWriter:
     """Append-only rosbag2 (sqlite3) writer with periodic commits."""
 
-    def __init__(self, path: Path, flush_period: float = 0.5):
+    def __init__(self, path: Path, flush_period: float = 0.5, storage: str = DEFAULT_STORAGE):
+        if storage not in STORAGES:
+            raise ValueError(f"unknown bag storage {storage!r}; expected one of {STORAGES}")
         self.path = Path(path)
-        self.writer = Writer(self.path, version=BAG_VERSION)
+        self.storage = storage
+        self.writer = _writer(self.path, storage)
         self.writer.open()
         self.store = typestore()
         self.conns: dict[str, Any] = {}
@@ -70,15 +78,38 @@ class BagWriter:
             self.flush()
 
     def flush(self) -> None:
-        # rosbags' sqlite storage commits only on close; commit its open transaction ourselves.
         storage = getattr(self.writer, "storage", None)
-        conn = getattr(storage, "conn", None)
-        if conn is not None:
-            conn.commit()
+        if self.storage == "sqlite3":
+            # rosbags' sqlite storage commits only on close; commit its open transaction ourselves.
+            conn = getattr(storage, "conn", None)
+            if conn is not None:
+                conn.commit()
+        elif storage is not None:
+            # rosbags' MCAP storage keeps one chunk in memory until it is large; write what there is as a chunk
+            # (a file without a summary, which repair_bag reads back record by record)
+            chunk = storage.chunk
+            if chunk.msgs or chunk.bio.tell():
+                storage.close_chunk()
+            storage.bio.flush()
         self._last_flush = time.monotonic()
 
     def close(self) -> None:
         self.writer.close()
+
+
+def _writer(path: Path, storage: str) -> Writer:
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    return Writer(path, version=BAG_VERSION, storage_plugin=plugin)
+
+
+def bag_storage(path: Path) -> str:
+    """"mcap" or "sqlite3": the storage of a bag folder (from its files, so an unclosed bag is known too)."""
+    path = Path(path)
+    if list(path.glob("*.mcap")):
+        return "mcap"
+    if list(path.glob("*.db3")):
+        return "sqlite3"
+    raise FileNotFoundError(f"{path}: neither an .mcap nor a .db3 file")
 
 
 def repair_bag(path: Path) -> bool:
@@ -86,19 +117,35 @@ def repair_bag(path: Path) -> bool:
     path = Path(path)
     if (path / "metadata.yaml").is_file():
         return False
-    dbs = list(path.glob("*.db3"))
-    if not dbs:
-        raise FileNotFoundError(f"{path}: no metadata.yaml and no .db3 file; nothing to repair")
-    db = sqlite3.connect(f"file:{dbs[0]}?mode=ro", uri=True)
-    topics = db.execute("SELECT id, name, type, serialization_format FROM topics").fetchall()
-    defs = {t: (enc, d, h) for t, enc, d, h in db.execute(
-        "SELECT topic_type, encoding, encoded_message_definition, type_description_hash FROM message_definitions")}
+    if not list(path.glob("*.mcap")) and not list(path.glob("*.db3")):
+        raise FileNotFoundError(f"{path}: no metadata.yaml and no .mcap / .db3 file; nothing to repair")
+    storage = bag_storage(path)
     tmp = path.parent / f".{path.name}.repair"
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
-    out = Writer(tmp / path.name, version=BAG_VERSION)
+    out = _writer(tmp / path.name, storage)
     out.open()
+    if storage == "mcap":
+        src = list(path.glob("*.mcap"))
+        _copy_mcap_records(src[0], out)
+    else:
+        src = list(path.glob("*.db3"))
+        _copy_sqlite_records(src[0], out)
+    out.close()
+    for f in src:
+        f.rename(f.with_name(f.name + ".unindexed"))
+    for f in (tmp / path.name).iterdir():
+        shutil.move(str(f), path / f.name)
+    shutil.rmtree(tmp)
+    return True
+
+
+def _copy_sqlite_records(db_path: Path, out: Writer) -> None:
+    db = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True)
+    topics = db.execute("SELECT id, name, type, serialization_format FROM topics").fetchall()
+    defs = {t: (enc, d, h) for t, enc, d, h in db.execute(
+        "SELECT topic_type, encoding, encoded_message_definition, type_description_hash FROM message_definitions")}
     conns = {}
     for tid, name, mtype, fmt in topics:
         _enc, msgdef, digest = defs.get(mtype, (None, None, None))
@@ -109,14 +156,32 @@ def repair_bag(path: Path) -> bool:
     for tid, ts, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
         if tid in conns:
             out.write(conns[tid], ts, data)
-    out.close()
     db.close()
-    for f in dbs:
-        f.rename(f.with_suffix(".db3.unindexed"))
-    for f in (tmp / path.name).iterdir():
-        shutil.move(str(f), path / f.name)
-    shutil.rmtree(tmp)
-    return True
+
+
+def _copy_mcap_records(mcap_path: Path, out: Writer) -> None:
+    """Every message in the complete chunks of an MCAP file without a summary (its writer was killed)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, Schema] = {}
+    conns: dict[int, Any] = {}
+    with open(mcap_path, "rb") as f:
+        reader = StreamReader(f, skip_magic=False, emit_chunks=False)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel) and rec.id not in conns:
+                    sch = schemas.get(rec.schema_id)
+                    msgtype = sch.name if sch is not None else TOPICS[rec.topic].msgtype
+                    conns[rec.id] = out.add_connection(rec.topic, msgtype, typestore=typestore(),
+                                                       serialization_format=rec.message_encoding or "cdr")
+                elif isinstance(rec, Message) and rec.channel_id in conns:
+                    out.write(conns[rec.channel_id], rec.log_time, rec.data)
+        except (McapError, EOFError, ValueError, struct.error):
+            pass  # the end of what the killed writer flushed
 
 
 @dataclass

@@ -34,7 +34,7 @@ from styleg1_bringup.graph import Graph, NodeSpec, python_module
 from styleg1_bringup.jsonio import write_json
 from styleg1_ros.params import ros_params
 from styleg1_ros.interfaces import BRIDGE_TOPICS
-from styleg1_bringup.recorder import MATCHED_LINE
+from styleg1_bringup.recorder import LINKED_LINE, MATCHED_LINE
 
 DEFAULT_CONTENT = "walk"
 DEFAULT_STYLE = "proud"
@@ -49,6 +49,10 @@ def nodes_for(robot: str) -> tuple[str, ...]:
     if robot not in ROBOT_NODES:
         raise ValueError(f"unknown robot {robot!r}; expected one of {sorted(ROBOT_NODES)}")
     return ("trial_recorder", *ROBOT_NODES[robot], *GRAPH_NODES)
+
+
+# what the other nodes publish during a trial: the recorder must have matched them before it starts
+TRIAL_TOPICS = ("/style_gen/motion", "/reference", "/tracker/status", "/g1/joint_targets")
 
 
 # the processes each stage cannot do without (the recorder is needed throughout: no bag, no trial)
@@ -99,7 +103,7 @@ class MainJob:
         extra = self.node_args.get(name, [])
         if name == "trial_recorder":
             return python_module(name, "styleg1_bringup.recorder", "--out", bag, "--mode", self.mode,
-                                 "--wait-publishers", *BRIDGE_TOPICS, *extra)
+                                 "--wait-publishers", *BRIDGE_TOPICS, "--wait-linked", *TRIAL_TOPICS, *extra)
         if name == "g1_sim_bridge":
             return python_module(name, "g1_sim_bridge.node",
                                  *ros_params(mode=self.mode, stats_out=self.out / "bridge_stats.json"), *extra)
@@ -131,6 +135,10 @@ class MainJob:
             self.graph.start(self.spec(name), wait_ready=120)
         if not self.graph.nodes["trial_recorder"].wait_for(MATCHED_LINE, 60):
             raise RuntimeError("the recorder received nothing from the bridge")
+        if not self.graph.nodes["trial_recorder"].wait_for(LINKED_LINE, 60):
+            # a trial's first messages would be lost (measured: a fast lockstep trial's first 5.6 s of
+            # /tracker/status missing from the bag when the tracker's publisher was matched late)
+            raise RuntimeError(f"the recorder did not match the publishers of {TRIAL_TOPICS} within 60 s")
         self.client = GraphClient("styleg1_main_job")
         return time.monotonic() - t
 
@@ -146,6 +154,8 @@ class MainJob:
                              resend_after=2.0)
             if not self.graph.nodes[name].wait_for(MATCHED_LINE, 60):
                 raise RuntimeError("the restarted recorder received nothing from the bridge")
+            if not self.graph.nodes[name].wait_for(LINKED_LINE, 60):
+                raise RuntimeError(f"the restarted recorder did not match the publishers of {TRIAL_TOPICS}")
         else:
             self.graph.nodes[name].stop()
             self.graph.start(self.spec(name), wait_ready=120)

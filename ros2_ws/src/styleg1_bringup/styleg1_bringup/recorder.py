@@ -14,28 +14,34 @@ from pathlib import Path
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from styleg1_bringup.bag import BagWriter
+from styleg1_bringup.bag import DEFAULT_STORAGE, STORAGES, BagWriter
 from styleg1_ros.interfaces import CLOCK_MODES, RECORDED_TOPICS, STREAM_DEPTH, TOPICS
 from styleg1_ros.run import Spin, run_node
 
 MATCHED_LINE = "STYLEG1_MATCHED"
+LINKED_LINE = "STYLEG1_LINKED"  # every --wait-linked topic has a matched publisher (DDS discovery done)
 
 
 class Recorder(Node):
-    def __init__(self, out: Path, topics: list[str], flush_period: float, mode: str = "lockstep"):
+    def __init__(self, out: Path, topics: list[str], flush_period: float, mode: str = "lockstep",
+                 storage: str = DEFAULT_STORAGE):
         super().__init__("trial_recorder")
-        self.bag = BagWriter(out, flush_period=flush_period)
+        self.bag = BagWriter(out, flush_period=flush_period, storage=storage)
         self.topics = topics
         self.lock = threading.Lock()
         self.closed = False  # the executor may still deliver a message while the process stops
         self.received: set[str] = set()
+        self.linked: dict[str, int] = {}  # topic -> publishers currently matched with our reader
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
         for name in topics:
             spec = TOPICS[name]
             self.bag.add_topic(name, spec.msgtype)
             # the writer's QoS for this clock mode: in realtime the control streams are best effort, which a
             # reliable reader would not even match, and a recorder must never hold a control loop back
+            events = SubscriptionEventCallbacks(matched=self._make_matched(name))
             self.create_subscription(spec.msg_class(), name, self._make_cb(name), spec.qos(mode, depth=max(spec.depth, STREAM_DEPTH)),
-                                     raw=True)
+                                     raw=True, event_callbacks=events)
 
     def _make_cb(self, topic: str):
         def cb(data: bytes) -> None:
@@ -45,6 +51,15 @@ class Recorder(Node):
                 self.bag.write(topic, time.time_ns(), data)
                 self.received.add(topic)
         return cb
+
+    def _make_matched(self, topic: str):
+        def cb(status) -> None:
+            self.linked[topic] = int(status.current_count)
+        return cb
+
+    def unlinked(self, wanted: list[str]) -> list[str]:
+        """Topics whose publishers our reader has not matched yet: a message sent before the match is lost."""
+        return [t for t in wanted if self.linked.get(t, 0) < 1]
 
     def waiting_for(self, wanted: list[str]) -> list[str]:
         """Topics on which nothing has arrived yet (a matched publisher alone is not proof of delivery)."""
@@ -64,23 +79,32 @@ def main(argv: list[str] | None = None) -> int:
                          "streams)")
     ap.add_argument("--wait-publishers", nargs="*", default=[],
                     help=f"print '{MATCHED_LINE}' once a message arrived on each of these topics")
+    ap.add_argument("--wait-linked", nargs="*", default=[],
+                    help=f"print '{LINKED_LINE}' once the reader of each of these topics has matched a publisher")
     ap.add_argument("--flush-period", type=float, default=0.5)
+    ap.add_argument("--storage", choices=STORAGES, default=DEFAULT_STORAGE,
+                    help="rosbag2 storage: mcap (Jazzy's default) or sqlite3")
     ap.add_argument("--mode", choices=CLOCK_MODES, default="lockstep", help="the bridge's clock mode (sets the QoS)")
 
     def build(argv_rest: list[str]) -> Spin:
         args = ap.parse_args(argv_rest)
-        unknown = [t for t in args.topics + args.wait_publishers if t not in TOPICS]
+        unknown = [t for t in args.topics + args.wait_publishers + args.wait_linked if t not in TOPICS]
         if unknown:
             ap.error(f"unknown topics {unknown}; known: {sorted(TOPICS)}")
-        node = Recorder(args.out, args.topics, args.flush_period, args.mode)
+        node = Recorder(args.out, args.topics, args.flush_period, args.mode, args.storage)
         waiting = list(args.wait_publishers)
+        unlinked = list(args.wait_linked)
 
         def tick() -> None:
-            nonlocal waiting
+            nonlocal waiting, unlinked
             if waiting:
                 waiting = node.waiting_for(waiting)
                 if not waiting:
                     print(MATCHED_LINE, flush=True)
+            if unlinked:
+                unlinked = node.unlinked(unlinked)
+                if not unlinked:
+                    print(LINKED_LINE, flush=True)
 
         def on_stop() -> int:
             node.close()

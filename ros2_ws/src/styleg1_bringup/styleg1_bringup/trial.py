@@ -3,7 +3,7 @@
     python -m styleg1_bringup.trial stand --mode lockstep --duration 10 --out runs/stand
 
 `stand` holds the default pose with the pose commander (the bridge's acceptance trial). The run folder
-gets `bag/` (rosbag2, sqlite3), `logs/` (one log per process), `bridge_stats.json` and `summary.json`.
+gets `bag/` (rosbag2, MCAP), `logs/` (one log per process), `bridge_stats.json` and `summary.json`.
 A node that dies mid-trial ends the trial as failed with the reason; the bag stays readable.
 """
 from __future__ import annotations
