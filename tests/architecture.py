@@ -5,7 +5,7 @@ Layers, bottom to top (a module may import its own layer's packages and those be
 
     0  styleg1_common                      geometry, paths (numpy only)
     1  g1_robot, human_motion              the robot table / model / reference type; the human-motion library
-    2  style_msgs, unitree_hg, styleg1_ros the ROS contract: messages, topic table, run_node, parameters
+    2  style_msgs, unitree_hg, tf2_msgs, styleg1_ros   the ROS contract: messages, topic table, run_node, parameters
     3  cores: style_gen_node, retarget_node, tracker_node, g1_sim_bridge, g1_hw_bridge (all but the node modules)
     4  node modules: <package>.node, g1_sim_bridge.pose_commander, g1_sim_bridge.unitree_sim
     5  styleg1_bringup                     the launcher, the demo, bag analysis
@@ -21,9 +21,10 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-WORKSPACE_PACKAGES = ("styleg1_common", "g1_robot", "human_motion", "style_msgs", "unitree_hg", "styleg1_ros",
+WORKSPACE_PACKAGES = ("styleg1_common", "g1_robot", "human_motion", "style_msgs", "unitree_hg", "tf2_msgs", "styleg1_ros",
                       "style_gen_node", "retarget_node", "tracker_node", "g1_sim_bridge", "g1_hw_bridge", "styleg1_bringup")
-LAYER = {"styleg1_common": 0, "g1_robot": 1, "human_motion": 1, "style_msgs": 2, "unitree_hg": 2, "styleg1_ros": 2,
+LAYER = {"styleg1_common": 0, "g1_robot": 1, "human_motion": 1, "style_msgs": 2, "unitree_hg": 2, "tf2_msgs": 2,
+         "styleg1_ros": 2,
          "style_gen_node": 3, "retarget_node": 3, "tracker_node": 3, "g1_sim_bridge": 3, "g1_hw_bridge": 3,
          "styleg1_bringup": 5}
 NODE_MODULES = {"style_gen_node.node", "retarget_node.node", "tracker_node.node", "g1_sim_bridge.node",

@@ -43,6 +43,31 @@ def test_demo_walk_through_the_hardware_path_tracks_like_the_direct_bridge(tmp_p
         assert counts["/g1/state"] > 400 and counts["/reference"] >= 1 and counts["/tracker/status"] > 400
 
 
+def test_demo_bag_shows_the_robot_and_its_reference_in_rviz_terms(tmp_path):
+    """/robot_description (the URDF, once, latched) and /tf: world -> pelvis and every link from the bridge, the
+    reference's tree on frames reference/... from the tracker, at the same stamps."""
+    import xml.etree.ElementTree as ET
+
+    from g1_robot.urdf import kinematic_tree
+
+    s = run(parse_args(["--no-video", "--duration", "2", "--out", str(tmp_path / "run")]))
+    assert s["success"], s["reason"]
+    bag = read_bag(tmp_path / "run" / "bag", ["/robot_description", "/reference_description", "/tf", "/g1/state"])
+    desc, ghost_desc = bag["/robot_description"], bag["/reference_description"]
+    assert len(desc) == 1 and len(ghost_desc) == 1
+    links = {lk.get("name") for lk in ET.fromstring(desc["data"][0]).findall("link")}
+    assert links == {lk.name for lk in kinematic_tree()}
+    ghost_links = {lk.get("name") for lk in ET.fromstring(ghost_desc["data"][0]).findall("link")}
+    assert ghost_links == {"reference/" + n for n in links}
+    tf = bag["/tf"]
+    children = [{t.child_frame_id for t in msg} for msg in tf["transforms"]]
+    robot = [c for c in children if "pelvis" in c]
+    ghost = [c for c in children if "reference/pelvis" in c]
+    assert robot and all(c == links for c in robot)  # world -> pelvis is in every robot message, every link too
+    assert ghost and all(c == {"reference/" + n for n in links} for c in ghost)
+    assert len(ghost) >= 0.9 * 2.0 * 50 and len(robot) >= len(ghost)
+
+
 def decode_with_stock_mcap(bag_dir) -> dict[str, int]:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

@@ -45,7 +45,7 @@ from g1_hw_bridge.crc import lowstate_crc_ok
 from g1_hw_bridge.lowlevel import fill_lowcmd, read_lowstate
 from g1_hw_bridge.safety import Phase, SafetyConfig, SafetyStateMachine
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
-from styleg1_ros.messages import state_messages
+from styleg1_ros.messages import robot_description_msg, state_messages, tf_message
 from styleg1_ros.params import declare_options, option
 from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
@@ -133,6 +133,12 @@ class HwBridgeNode(Node):
         self.pub_state = self.create_publisher(type_of("/g1/state"), "/g1/state", qos("/g1/state"))
         self.pub_js = self.create_publisher(type_of("/g1/joint_states"), "/g1/joint_states", qos("/g1/joint_states"))
         self.pub_imu = self.create_publisher(type_of("/g1/imu"), "/g1/imu", qos("/g1/imu"))
+        # the robot for RViz / Foxglove: the URDF and the joints' transforms below the pelvis (a robot has no
+        # world pose of its own; a simulator publishes world -> pelvis)
+        self.pub_tf = self.create_publisher(type_of("/tf"), "/tf", TOPICS["/tf"].qos())
+        self.pub_description = self.create_publisher(type_of("/robot_description"), "/robot_description",
+                                                     TOPICS["/robot_description"].qos())
+        self.pub_description.publish(robot_description_msg())
         if self.lockstep:
             self.create_timer(0.25, self._announce)
         self.service_node = Node("g1_hw_bridge_services")
@@ -322,6 +328,7 @@ class HwBridgeNode(Node):
         self.pub_state.publish(msg)
         self.pub_js.publish(js)
         self.pub_imu.publish(imu)
+        self.pub_tf.publish(tf_message(v.t, v.q))
 
     def _announce(self) -> None:
         """Lockstep: while the world stands still (no command for a while), say the state again, so a late

@@ -31,7 +31,8 @@ from style_msgs.srv import Perturb, ResetSim
 from g1_robot import CONTROL_PERIOD_S
 from styleg1_common.geometry import xyzw_to_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
-from styleg1_ros.messages import ground_truth_messages, reference_from_msg, state_messages
+from styleg1_ros.messages import (ground_truth_messages, reference_from_msg, robot_description_msg, state_messages,
+                                  tf_message)
 from styleg1_ros.params import declare_options, option
 from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
@@ -150,6 +151,9 @@ class G1BridgeNode(Node):
         self.pub_gt = pub(Odometry, "/g1/ground_truth")
         self.pub_contacts = pub(FootContacts, "/g1/contacts")
         self.pub_clock = pub(Clock, "/clock")
+        self.pub_tf = pub(TOPICS["/tf"].msg_class(), "/tf")
+        self.pub_description = pub(TOPICS["/robot_description"].msg_class(), "/robot_description")
+        self.pub_description.publish(robot_description_msg())
         self.create_subscription(JointTargets, "/g1/joint_targets", self.on_targets, qos("/g1/joint_targets"))
         self.create_service(ResetSim, "/g1/reset", self.on_reset)
         self.create_service(Perturb, "/g1/perturb", self.on_perturb)
@@ -272,6 +276,9 @@ class G1BridgeNode(Node):
                                        gt.foot_force)
         self.pub_gt.publish(od)
         self.pub_contacts.publish(fc)
+        # the links as they are (simulator truth, not the noisy sensors), for RViz / Foxglove
+        self.pub_tf.publish(tf_message(st.sim_time, self.sim.data.qpos[self.sim.idx.qpos_adr], gt.base_pos,
+                                       gt.base_quat_wxyz))
         self.pub_clock.publish(Clock(clock=msg.header.stamp))
 
     # ------------------------------------------------------------------ realtime loop

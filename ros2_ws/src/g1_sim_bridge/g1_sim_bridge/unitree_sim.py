@@ -38,7 +38,7 @@ from g1_sim_bridge.node import apply_perturb, apply_reset
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
 from styleg1_common.geometry import rpy_from_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
-from styleg1_ros.messages import ground_truth_messages, to_stamp
+from styleg1_ros.messages import ground_truth_messages, tf_message, to_stamp
 from styleg1_ros.params import declare_options, option
 from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
@@ -83,6 +83,7 @@ class UnitreeSimNode(Node):
         self.pub_contacts = self.create_publisher(TOPICS["/g1/contacts"].msg_class(), "/g1/contacts",
                                                   qos("/g1/contacts"))
         self.pub_clock = self.create_publisher(Clock, "/clock", qos("/clock"))
+        self.pub_tf = self.create_publisher(TOPICS["/tf"].msg_class(), "/tf", qos("/tf"))
         self.create_service(ResetSim, "/g1/sim/reset", self.on_reset)
         self.create_service(Perturb, "/g1/perturb", self.on_perturb)
         self.state_msg = LowState()
@@ -182,6 +183,7 @@ class UnitreeSimNode(Node):
                                        gt.foot_force)
         self.pub_gt.publish(od)
         self.pub_contacts.publish(fc)
+        self.pub_tf.publish(tf_message(gt.sim_time, base_pos=gt.base_pos, base_quat_wxyz=gt.base_quat_wxyz))
         self.pub_clock.publish(Clock(clock=to_stamp(gt.sim_time)))
 
     def _announce(self) -> None:

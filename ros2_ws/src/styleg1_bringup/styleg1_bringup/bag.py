@@ -30,7 +30,7 @@ STORAGES = ("mcap", "sqlite3")
 DEFAULT_STORAGE = "mcap"
 
 
-MSG_PACKAGES = ("style_msgs", "unitree_hg")  # the workspace's own message packages
+MSG_PACKAGES = ("style_msgs", "unitree_hg", "tf2_msgs")  # the workspace's own message packages
 
 
 def msg_dir(package: str = "style_msgs") -> Path:

@@ -74,6 +74,11 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec("/g1/ground_truth", "nav_msgs/msg/Odometry", depth=STREAM_DEPTH),
     TopicSpec("/g1/contacts", "style_msgs/msg/FootContacts", depth=STREAM_DEPTH),
     TopicSpec("/clock", "rosgraph_msgs/msg/Clock", depth=STREAM_DEPTH),
+    # the robot for RViz / Foxglove: its URDF (latched) and its links (the bridge), plus the reference as a ghost
+    # on frames "reference/..." (the tracker)
+    TopicSpec("/robot_description", "std_msgs/msg/String", depth=1, transient_local=True),
+    TopicSpec("/reference_description", "std_msgs/msg/String", depth=1, transient_local=True),
+    TopicSpec("/tf", "tf2_msgs/msg/TFMessage", depth=STREAM_DEPTH),
     # the hardware path (g1_hw_bridge <-> a G1 or the simulated robot behind Unitree's topics): 500 Hz streams
     # named as Unitree's ROS 2 interface names them (DDS rt/lowcmd, rt/lowstate)
     TopicSpec("lowcmd", "unitree_hg/msg/LowCmd", depth=STREAM_DEPTH, control=True, record=False),

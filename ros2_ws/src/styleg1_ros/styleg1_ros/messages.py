@@ -183,3 +183,46 @@ def ground_truth_messages(t: float, base_pos, base_quat_wxyz, lin_vel_body, ang_
     fc.left, fc.right = bool(foot_contact[0]), bool(foot_contact[1])
     fc.left_normal_force, fc.right_normal_force = float(foot_force[0]), float(foot_force[1])
     return od, fc
+
+
+# ---------------------------------------------------------------------- the robot in RViz / Foxglove
+WORLD_FRAME = "world"
+REFERENCE_PREFIX = "reference/"  # the reference "ghost": the same URDF drawn on frames with this prefix
+
+
+GHOST_RGBA = (0.35, 0.75, 1.0, 0.35)
+
+
+def robot_description_msg(ghost: bool = False):
+    """std_msgs/String with the G1's URDF (written from the MJCF: g1_robot.urdf); ``ghost``: the reference's
+    copy, links on frames "reference/...", one translucent colour."""
+    from std_msgs.msg import String
+
+    from g1_robot.urdf import urdf
+
+    if ghost:
+        return String(data=urdf(prefix=REFERENCE_PREFIX, name="g1_reference", rgba=GHOST_RGBA))
+    return String(data=urdf())
+
+
+def tf_message(t: float, q=None, base_pos=None, base_quat_wxyz=None, prefix: str = ""):
+    """tf2_msgs/TFMessage: ``world -> <prefix>pelvis`` (when the base pose is given) and every joint's transform
+    at joint angles ``q`` (robot table order; None: the base only)."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    from g1_robot.urdf import ROOT_LINK, joint_transforms
+
+    stamp = to_stamp(t)
+    frames = [] if base_pos is None else [(WORLD_FRAME, prefix + ROOT_LINK, base_pos, base_quat_wxyz)]
+    if q is not None:
+        frames += joint_transforms(q, prefix)
+    out = []
+    for parent, child, xyz, rot in frames:
+        ts = TransformStamped()
+        ts.header.stamp, ts.header.frame_id, ts.child_frame_id = stamp, parent, child
+        tr, r = ts.transform.translation, ts.transform.rotation
+        tr.x, tr.y, tr.z = (float(v) for v in xyz)
+        r.w, r.x, r.y, r.z = (float(v) for v in rot)
+        out.append(ts)
+    return TFMessage(transforms=out)

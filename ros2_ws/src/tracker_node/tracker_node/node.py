@@ -29,7 +29,7 @@ from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES
 from g1_robot.reference import G1Reference
 from styleg1_common.paths import repo_root
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
-from styleg1_ros.messages import reference_from_msg
+from styleg1_ros.messages import REFERENCE_PREFIX, reference_from_msg, robot_description_msg, tf_message
 from styleg1_ros.params import declare_options, option
 from styleg1_ros.realtime import GcPauses, freeze_heap, lower_nice, parse_priority, prepare_process, raise_thread_priority
 from styleg1_ros.run import Spin, run_node
@@ -121,6 +121,11 @@ class TrackerNode(Node):
                                                               TOPICS["/g1/joint_targets"].qos(args.mode))
         self.pub_status = self.control_node.create_publisher(TrackingStatus, "/tracker/status",
                                                              TOPICS["/tracker/status"].qos())
+        # the reference drawn as a ghost beside the robot: the same URDF on frames "reference/..."
+        self.pub_ghost = self.control_node.create_publisher(TOPICS["/tf"].msg_class(), "/tf", TOPICS["/tf"].qos())
+        self.pub_ghost_description = self.control_node.create_publisher(
+            TOPICS["/reference_description"].msg_class(), "/reference_description", TOPICS["/reference_description"].qos())
+        self.pub_ghost_description.publish(robot_description_msg(ghost=True))
         self.control_node.create_subscription(RobotState, "/g1/state", self.on_state,
                                               TOPICS["/g1/state"].qos(args.mode))
         self.reset_client = self.create_client(ResetSim, "/g1/reset", callback_group=self.cb)
@@ -329,6 +334,7 @@ class TrackerNode(Node):
                     f"which {1e3 * cpu_step:.0f} ms on this thread's CPU, "
                     f"publish {1e3 * (done - t_step):.0f} ms)")
             trial.frames_tracked += 1
+            self._publish_ghost(trial, res.frame, t)  # after the command: off the control path's latency
         self._publish_status(res.mode, trial, res.reason)
         if res.done:
             self._finish(trial, res.success, res.reason)
@@ -390,6 +396,10 @@ class TrackerNode(Node):
         m.kp = cmd.kp.tolist()
         m.kd = cmd.kd.tolist()
         self.pub_targets.publish(m)
+
+    def _publish_ghost(self, trial: Trial, frame: int, t: float) -> None:
+        pose = trial.ref.frame_pose(int(frame))
+        self.pub_ghost.publish(tf_message(t, pose.joint_pos, pose.root_pos, pose.root_quat_wxyz, prefix=REFERENCE_PREFIX))
 
     def _publish_status(self, mode: Mode, trial: Trial, message: str) -> None:
         fb = self._feedback(trial)  # the same clipped values as the action feedback
