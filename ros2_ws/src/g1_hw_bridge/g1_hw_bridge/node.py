@@ -344,6 +344,8 @@ class HwBridgeNode(Node):
             self.publish_diagnostics()
 
     def publish_diagnostics(self) -> None:
+        """The machine's phase and the link's figures; built and published under the lock, so two threads
+        (the 2 Hz timer, a phase change) can never publish an older phase after a newer one."""
         with self.lock:
             phase, reason = self.safety.phase, self.safety.reason
             age = (time.monotonic() - self.safety.state_t) if (self.safety.state_t is not None and not self.lockstep) \
@@ -354,15 +356,14 @@ class HwBridgeNode(Node):
                       "lowcmds": str(self.lowcmds), "lowstates": str(self.lowstates),
                       "refused_targets": str(self.refused_targets), "dry_run": str(self.args.dry_run).lower(),
                       "mode": self.args.mode}
-        st = DiagnosticStatus(name="g1_hw_bridge: safety", hardware_id="unitree_g1",
-                              level=DiagnosticStatus.OK if phase in (Phase.POLICY, Phase.HOLD, Phase.STAND_UP)
-                              else DiagnosticStatus.WARN if not self.safety.faults or "fault" not in reason
-                              else DiagnosticStatus.ERROR,
-                              message=f"{phase.name}: {reason}",
-                              values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(arr)
+            level = DiagnosticStatus.OK if phase in (Phase.POLICY, Phase.HOLD, Phase.STAND_UP) \
+                else DiagnosticStatus.ERROR if reason.startswith("fault") else DiagnosticStatus.WARN
+            st = DiagnosticStatus(name="g1_hw_bridge: safety", hardware_id="unitree_g1", level=level,
+                                  message=f"{phase.name}: {reason}",
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+            arr = DiagnosticArray(status=[st])
+            arr.header.stamp = self.get_clock().now().to_msg()
+            self.pub_diag.publish(arr)
 
     # ------------------------------------------------------------------ realtime stream
     def _send_loop(self) -> None:

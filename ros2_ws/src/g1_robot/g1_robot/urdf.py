@@ -133,22 +133,23 @@ def urdf(mesh_uri_prefix: str = "file://", name: str = "g1_29dof", prefix: str =
     return "\n".join(out) + "\n"
 
 
-def _axis_angle_wxyz(axis, angle: float) -> np.ndarray:
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / max(np.linalg.norm(a), 1e-12)
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * a])
+@lru_cache(maxsize=1)
+def _joint_arrays() -> tuple:
+    """The non-root links as arrays (parents, children, origins, rotations, axes, table index or -1)."""
+    index = {n: i for i, n in enumerate(JOINT_NAMES)}
+    links = [lk for lk in kinematic_tree() if lk.parent is not None]
+    axes = np.array([lk.axis for lk in links], dtype=np.float64)
+    axes /= np.maximum(np.linalg.norm(axes, axis=1, keepdims=True), 1e-12)
+    return ([lk.parent for lk in links], [lk.name for lk in links],
+            np.array([lk.xyz for lk in links], dtype=np.float64), np.array([lk.quat_wxyz for lk in links], dtype=np.float64),
+            axes, np.array([index.get(lk.joint, -1) for lk in links]))
 
 
 def joint_transforms(q, prefix: str = "") -> list[tuple[str, str, np.ndarray, np.ndarray]]:
     """(parent frame, child frame, xyz, quat_wxyz) of every non-root link at joint angles ``q`` (table order)."""
+    parents, children, xyz, origin_rot, axes, ix = _joint_arrays()
     q = np.asarray(q, dtype=np.float64)
-    index = {n: i for i, n in enumerate(JOINT_NAMES)}
-    out = []
-    for lk in kinematic_tree():
-        if lk.parent is None:
-            continue
-        rot = np.asarray(lk.quat_wxyz, dtype=np.float64)
-        if lk.joint in index:
-            rot = quat_mul(rot, _axis_angle_wxyz(lk.axis, float(q[index[lk.joint]])))
-        out.append((prefix + lk.parent, prefix + lk.name, np.asarray(lk.xyz, dtype=np.float64), rot))
-    return out
+    angle = np.where(ix >= 0, q[np.maximum(ix, 0)], 0.0)
+    turn = np.concatenate([np.cos(angle / 2)[:, None], np.sin(angle / 2)[:, None] * axes], axis=1)
+    rot = quat_mul(origin_rot, turn)  # all links at once (0.6 ms one by one)
+    return [(prefix + p, prefix + c, xyz[i], rot[i]) for i, (p, c) in enumerate(zip(parents, children))]
