@@ -293,6 +293,7 @@ def test_a_bag_of_the_session_gives_the_full_report(job, tmp_path):
     assert not str(rep["video"]).startswith("not rendered"), rep["video"]
     frames = decode_mp4(rep["video"])
     assert abs(frames.shape[0] - 25 * GOOD["duration_s"]) <= 5, frames.shape
+    assert frames.shape[1:3] == (720, 1280), frames.shape
     assert min(f.std() for f in frames) > 5
     # a 3 s trial at 50 Hz: one status per control tick, ending IDLE after "completed"
     assert rep["tracker"]["status_messages"] >= 0.95 * GOOD["duration_s"] * 50

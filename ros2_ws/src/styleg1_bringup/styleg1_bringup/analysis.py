@@ -163,7 +163,7 @@ def bag_report(bag_dir: Path, out_dir: Path, video: bool = True) -> dict:
         rep["plot"] = str(plot_trial(bag_dir, out_dir / "trial.png"))
         if video:
             try:
-                rep["video"] = str(render_video(m, out_dir / "g1.mp4"))
+                rep["video"] = str(render_video(bag_dir, m, out_dir / "g1.mp4", ref=got[0] if got else None))
             except Exception as e:  # noqa: BLE001 - a missing GL/ffmpeg must not lose the report
                 rep["video"] = f"not rendered: {e}"
     write_json(out_dir / "report.json", rep)
@@ -189,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.png:
         print(f"plot: {plot_trial(args.bag, args.png)}")
     if args.video:
-        print(f"video: {render_video(m, args.video)}")
+        got = recorded_reference(args.bag)
+        print(f"video: {render_video(args.bag, m, args.video, ref=got[0] if got else None)}")
     return 0
 
 
@@ -318,22 +319,44 @@ def motion_metrics(joint_positions: np.ndarray, feet: np.ndarray, fps: float) ->
             "fps": fps}
 
 
-def render_video(m: ExecutedMotion, out: Path, fps_out: float = 25.0, width: int = 480, height: int = 320) -> Path:
-    """MP4 (or GIF by suffix) of the executed G1 motion, MuJoCo offscreen (EGL/OSMesa, no GPU needed)."""
-    import imageio.v2 as imageio
+def render_video(bag_dir: Path, m: ExecutedMotion, out: Path, ref=None, fps_out: float = 25.0, width: int = 1280,
+                 height: int = 720, workers: int = 2) -> Path:
+    """MP4 of the executed G1 beside its reference ghost (``styleg1_bringup.video``), from the bag alone."""
+    from styleg1_bringup.video import VideoJob, render_trial_video
 
-    from retarget_node.render import render_frames
+    job = VideoJob(m.t, m.root_position, m.root_orientation, m.joint_positions, width=width, height=height,
+                   fps=fps_out, title=_video_title(bag_dir))
+    st = read_bag(bag_dir, ["/tracker/status"]).get("/tracker/status")
+    if st is not None and len(st):
+        # the status answering each state: the reference frame the tracker followed, and its error then
+        stamps = np.round(st.stamp, 6)
+        pos = np.searchsorted(stamps, np.round(m.t, 6), side="right") - 1
+        ok = pos >= 0
+        pos = np.clip(pos, 0, len(stamps) - 1)
+        job.error = np.where(ok, np.asarray(st["tracking_error"], dtype=np.float64)[pos], np.nan)
+        if ref is not None:
+            from g1_robot import JOINT_NAMES
 
-    every = max(1, int(round(m.fps / fps_out)))
-    frames = render_frames(m, None, width, height, every)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix.lower() == ".gif":
-        imageio.mimsave(out, frames, duration=every / m.fps, loop=0)
-    else:
-        from human_motion.render import write_mp4
+            frame = np.clip(np.asarray(st["frame"], dtype=np.int64)[pos], 0, ref.num_frames - 1)
+            cols = [list(ref.joint_names).index(n) for n in JOINT_NAMES]
+            job.ghost_root_pos = ref.root_position[frame]
+            job.ghost_root_quat_xyzw = ref.root_orientation[frame]
+            job.ghost_joints = ref.joint_positions[frame][:, cols]
+    return render_trial_video(job, Path(out), m.fps, workers=workers)
 
-        write_mp4(frames, out, m.fps / every)
-    return out
+
+def _video_title(bag_dir: Path) -> str:
+    """Content, style, lambda and seed of the motion the trial executed (from /style_gen/motion)."""
+    hm = read_bag(bag_dir, ["/style_gen/motion"]).get("/style_gen/motion")
+    if hm is None or not len(hm):
+        return "StyleG1"
+
+    def short(v) -> str:
+        return Path(str(v)).stem if "/" in str(v) else str(v)
+
+    g = float(hm["guidance_scale"][-1])
+    return (f"StyleG1   content {short(hm['content'][-1])}   style {short(hm['style'][-1])}"
+            + (f"   lambda {g:.2f}" if math.isfinite(g) else "") + f"   seed {int(hm['seed'][-1])}")
 
 
 if __name__ == "__main__":
