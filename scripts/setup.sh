@@ -57,6 +57,25 @@ else
   log "G1 model present (.cache/g1)"
 fi
 
+# 4b. three.js for the browser viewer (styleg1_bringup.view), pinned, from the npm registry: only the three files
+# the page imports are kept (.cache/web/three)
+THREE_VERSION=0.187.0
+if [ ! -f .cache/web/three/build/three.core.js ] || ! grep -q "\"version\": \"$THREE_VERSION\"" .cache/web/three/package.json 2>/dev/null; then
+  if command -v npm >/dev/null 2>&1; then
+    log "fetching three@$THREE_VERSION for the browser viewer"
+    rm -rf .cache/web/three && mkdir -p .cache/web/three
+    if (cd .cache/web && npm pack "three@$THREE_VERSION" --silent >/dev/null 2>&1); then
+      tar xzf ".cache/web/three-$THREE_VERSION.tgz" -C .cache/web/three --strip-components 1 package/package.json \
+        package/build/three.module.js package/build/three.core.js package/examples/jsm/loaders/STLLoader.js
+      rm -f ".cache/web/three-$THREE_VERSION.tgz"
+    else
+      log "three@$THREE_VERSION could not be fetched: the browser viewer is unavailable until it is"
+    fi
+  else
+    log "npm not found: the browser viewer (styleg1_bringup.view) needs three.js; apt-get install npm"
+  fi
+fi
+
 # 5. colcon build
 src_hash="$(find ros2_ws/src -type f \( -name '*.msg' -o -name '*.srv' -o -name '*.action' -o -name 'CMakeLists.txt' -o -name 'package.xml' -o -name 'setup.py' -o -name 'setup.cfg' \) -print0 | sort -z | xargs -0 cat | sha256sum | cut -c1-16)"
 if ! fresh colcon "$src_hash" || [ ! -f ros2_ws/install/local_setup.bash ]; then

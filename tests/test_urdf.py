@@ -8,17 +8,7 @@ import numpy as np
 
 from g1_robot import JOINT_NAMES, NUM_JOINTS, robot_table
 from g1_robot.model import ModelConfig, build_model
-from g1_robot.urdf import ROOT_LINK, joint_transforms, kinematic_tree, urdf
-from styleg1_common.geometry import quat_mul, quat_rotate
-
-
-def forward(base_pos, base_quat, q) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """World pose of every link by chaining joint_transforms (what a TF listener does)."""
-    poses = {ROOT_LINK: (np.asarray(base_pos, float), np.asarray(base_quat, float))}
-    for parent, child, xyz, rot in joint_transforms(q):
-        p, r = poses[parent]
-        poses[child] = (p + quat_rotate(r, xyz), quat_mul(r, rot))
-    return poses
+from g1_robot.urdf import kinematic_tree, link_poses, urdf
 
 
 def test_the_tf_tree_matches_mujoco_forward_kinematics():
@@ -32,7 +22,7 @@ def test_the_tf_tree_matches_mujoco_forward_kinematics():
     for i, name in enumerate(JOINT_NAMES):
         d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]] = q[i]
     mujoco.mj_kinematics(m, d)
-    poses = forward(base_pos, base_quat, q)
+    poses = link_poses(base_pos, base_quat, q)
     assert len(poses) == m.nbody - 1  # every body but the world
     for name, (p, r) in poses.items():
         b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)

@@ -153,3 +153,15 @@ def joint_transforms(q, prefix: str = "") -> list[tuple[str, str, np.ndarray, np
     turn = np.concatenate([np.cos(angle / 2)[:, None], np.sin(angle / 2)[:, None] * axes], axis=1)
     rot = quat_mul(origin_rot, turn)  # all links at once (0.6 ms one by one)
     return [(prefix + p, prefix + c, xyz[i], rot[i]) for i, (p, c) in enumerate(zip(parents, children))]
+
+
+def link_poses(base_pos, base_quat_wxyz, q) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World (position, quat_wxyz) of every link: the floating base chained with ``joint_transforms(q)`` -- what a
+    TF listener computes from /tf (viewers, videos and tests use this one chain)."""
+    from styleg1_common.geometry import quat_rotate
+
+    poses = {ROOT_LINK: (np.asarray(base_pos, dtype=np.float64), np.asarray(base_quat_wxyz, dtype=np.float64))}
+    for parent, child, xyz, rot in joint_transforms(q):
+        p, r = poses[parent]
+        poses[child] = (p + quat_rotate(r, xyz), quat_mul(r, rot))
+    return poses
