@@ -3,6 +3,8 @@ SHELL := /bin/bash
 ENV := source scripts/env.sh
 PYTEST_ARGS ?=
 
+
+.PHONY: soak
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data
 
@@ -10,6 +12,7 @@ help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
 	@echo "make test   set up and run the whole test suite"
 	@echo "make bench  print every benchmark figure as 'name: value unit'"
+	@echo "make soak   120 consecutive trials on one graph with random SIGKILLs and malformed requests (SOAK_TRIALS)"
 	@echo "make data   fetch the Bandai-Namco motion data (pinned commit, checksummed) into STYLEG1_DATA"
 	@echo "make trial  record a 10 s standing trial on the simulated G1 (lockstep)"
 	@echo "make evaluate  the paper's tables on the held-out test split (EVAL_ACTIONS, EVAL_ROLLOUTS) -> reports/evaluation"
@@ -29,6 +32,10 @@ data:
 
 bench: setup
 	@$(ENV) && python -m benchmarks.run_all
+
+SOAK_TRIALS ?= 120
+soak: setup
+	@$(ENV) && python -m styleg1_bringup.soak --trials $(SOAK_TRIALS)
 
 trial: setup
 	@$(ENV) && python -m styleg1_bringup.trial stand --mode lockstep --duration 10
