@@ -152,6 +152,23 @@ def test_training_scripts_run_resume_and_export(tmp_path, shared_bvh):
     assert meta["steps"] == 3 and meta["pair_prob"] == 1.0 and meta["pair_from_step"] == 2
     assert train_diffusion.main(common + ["--config", "mcm_ldm", "--steps", "1", "--batch", "2",
                                           "--state-dir", str(runs / "mc")]) == 0
+    # the same script under torchrun, 2 CPU ranks (gloo): rank 0 alone writes the curves and the export
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr",
+                    "127.0.0.1", "--master_port", str(port), "-m", "training.generator.train_diffusion", *common,
+                    "--steps", "2", "--batch", "2", "--state-dir", str(runs / "df2"), "--config", "no_both"],
+                   check=True, env=env, timeout=600)
+    with open(runs / "df2" / "curves.csv") as fh:
+        assert [int(r["step"]) for r in csv.DictReader(fh)] == [1, 2]
+    assert torch.load(out / "denoiser_no_both.pt", weights_only=True)["meta"]["steps"] == 2
     ck = torch.load(out / "vae.pt", weights_only=True)
     assert ck["trained"] and ck["meta"]["steps"] == 3
     b = GeneratorBundle.load(out)

@@ -33,6 +33,7 @@ from style_gen_node.models.common import checkpoint_payload, count_parameters
 from style_gen_node.models.denoiser import Denoiser
 from style_gen_node.models.style_encoder import StyleEncoder
 from style_gen_node.models.vae import MotionVAE
+from training import distributed
 from training import datasets as TD
 from human_motion import features as F
 from style_gen_node.pipeline import STYLE_FILE, VAE_FILE, load_checkpoint, remove_root
@@ -180,7 +181,10 @@ def main(argv=None) -> int:
     a = parse_args(argv)
     torch.set_num_threads(a.threads)
     C.seed_everything(a.seed)
-    device = C.select_device(a.device)
+    # under torchrun: one rank per process, --batch items each (the global batch is batch x ranks), gradients
+    # averaged (training/distributed.py); rank 0 alone logs, saves and exports
+    d = distributed.init(C.select_device(a.device))
+    device = distributed.device_for(C.select_device(a.device))
     t_start = time.time()
     variant = VARIANTS[a.config]
     over = {k: val for k, val in (("w_contact", a.w_contact), ("w_smooth", a.w_smooth),
@@ -215,13 +219,16 @@ def main(argv=None) -> int:
     if a.pair_prob > 0 and pair_from is None:
         pair_from = step
     schedule = {"pair_prob": a.pair_prob, "pair_from_step": pair_from, **init_rec}
-    if step:
+    distributed.broadcast_module(den)
+    if step and d.is_main:
         print(f"[diffusion:{variant.name}] resuming from {state} at step {step}", flush=True)
-    print(f"[diffusion:{variant.name}] {count_parameters(den) / 1e6:.2f} M parameters, fusion {cfg.fusion}, "
-          f"{len(train_ds)} clips, device {device}, variant {asdict(variant)}", flush=True)
+    if d.is_main:
+        print(f"[diffusion:{variant.name}] {count_parameters(den) / 1e6:.2f} M parameters, fusion {cfg.fusion}, "
+              f"{len(train_ds)} clips, device {device}, variant {asdict(variant)}"
+              + (f", {d.world} ranks x batch {a.batch}" if d.enabled else ""), flush=True)
     log = C.CurveLog(state_dir / "curves.csv", ["loss", "mse", "contact", "smooth", "style", "val_mse"], step)
     prog = C.Progress(f"diffusion:{variant.name}", a.steps, step, a.log_every)
-    gen = torch.Generator().manual_seed(a.seed * 1000 + step)
+    gen = torch.Generator().manual_seed(a.seed * 1000 + step + 7919 * d.rank)
     # fixed validation batch and timesteps
     vb = C.collate([val_ds[i] for i in range(min(len(val_ds), 64))])
     vcond = fz.conditions(vb, device)
@@ -230,14 +237,17 @@ def main(argv=None) -> int:
     t0 = time.time()
     while step < a.steps:
         train_ds.set_epoch(step)
-        rng = np.random.default_rng([a.seed, step])
+        rng = np.random.default_rng([a.seed, step, d.rank] if d.enabled else [a.seed, step])
         b = C.collate([train_ds[int(i)] for i in rng.integers(0, len(train_ds), a.batch)])
         loss, parts = diffusion_loss(den, fz, sched, fz.conditions(b, device), variant, gen)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        distributed.average_gradients(den)
         torch.nn.utils.clip_grad_norm_(den.parameters(), 1.0)
         opt.step()
         step += 1
+        if not d.is_main:
+            continue
         if step % a.val_every == 0 or step == a.steps:
             den.eval()
             with torch.no_grad():
@@ -253,6 +263,8 @@ def main(argv=None) -> int:
                                                    **schedule})
             if a.export_every and step % a.export_every == 0:
                 export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})
+    if not d.is_main:
+        return 0
     out = export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})
     print(f"[diffusion:{variant.name}] wrote {out} ({time.time() - t_start:.0f} s)", flush=True)
     return 0

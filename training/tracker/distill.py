@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from training import distributed
 from training.tracker.clusters import assign_cluster
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.train import load_references, plot_panels
@@ -52,6 +54,9 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
             init: Path | None = None, beta0: float = 0.5, beta_decay: float = 0.99, buffer: int = 60000,
             batch: int = 1024, updates: int = 8, lr: float = 1e-4, seed: int = 0, save_every: int = 10,
             log=print) -> dict:
+    d = distributed.init("cpu")  # under torchrun: each rank its own environments, gradients averaged
+    if not d.is_main:
+        log = lambda *_a, **_k: None  # noqa: E731 - rank 0 alone logs and writes
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
     torch.set_num_threads(1)
@@ -64,10 +69,10 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
     ref_cluster = np.array([names.index(c) for c in clusters])
     pcfg = next(iter(experts.values())).cfg
     bank = ReferenceBank(refs)
-    env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=1, seed=seed, policy=pcfg))
+    env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=1, seed=seed + 1000 * d.rank, policy=pcfg))
     student = TrackerPolicy(pcfg)
     opt = torch.optim.Adam(student.parameters(), lr=lr)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng([seed, d.rank] if d.enabled else seed)
     it0, samples = 0, 0
     ck_path = out / "checkpoint.pt"
     if ck_path.is_file():
@@ -80,21 +85,23 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         blob = torch.load(init, weights_only=True)
         student.load_state_dict(blob["policy"] if "policy" in blob else blob["state_dict"])
         log(f"[distill] student warm start from {init}")
-    (out / "config.json").write_text(json.dumps({
+    distributed.broadcast_module(student)
+    if d.is_main:
+        (out / "config.json").write_text(json.dumps({"ranks": d.world,
         "experts": {c: int((ref_cluster == names.index(c)).sum()) for c in names}, "references": bank.names,
         "num_envs": num_envs, "steps": steps, "init": str(init) if init else None, "beta0": beta0,
         "beta_decay": beta_decay, "buffer": buffer, "batch": batch, "updates": updates, "lr": lr, "seed": seed},
-        indent=2))
+            indent=2))
     obs_dim = pcfg.obs_dim
     buf_obs = np.zeros((buffer, obs_dim), np.float32)
     buf_act = np.zeros((buffer, 29), np.float32)
     filled, head = 0, 0
     csv_path = out / "curves.csv"
     new = not csv_path.is_file()
-    fh = open(csv_path, "a", newline="")
+    fh = open(csv_path if d.is_main else os.devnull, "a", newline="")
     writer = csv.DictWriter(fh, fieldnames=["iteration", "samples", "beta", "loss", "episode_len", "terminated",
                                             "episodes", "steps_per_s"])
-    if new:
+    if new and d.is_main:
         writer.writeheader()
     obs = env.observe()
     last: dict = {}
@@ -105,7 +112,10 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         lens, n_term = [], 0
         for _ in range(steps):
             o = torch.as_tensor(obs)
-            student.norm.update(o)
+            if d.enabled:  # the normaliser sees every rank's states: equal on all ranks
+                student.norm.update_from_moments(*distributed.global_moments(o))
+            else:
+                student.norm.update(o)
             with torch.no_grad():
                 a_s = student.actor_mean(o).numpy()
                 a_e = np.empty_like(a_s)
@@ -123,7 +133,7 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
             lens += info["episode_len"].tolist()
             n_term += int(info["terminated"].sum())
         t1 = time.monotonic()
-        samples += steps * env.n
+        samples += steps * env.n * d.world
         losses = []
         for _ in range(updates):
             ix = rng.integers(0, filled, batch)
@@ -131,9 +141,10 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
             loss = torch.mean((pred - torch.as_tensor(buf_act[ix])) ** 2)
             opt.zero_grad()
             loss.backward()
+            distributed.average_gradients(student)
             torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
             opt.step()
-            losses.append(loss.item())
+            losses.append(distributed.mean_scalar(loss.item()))
         row = {"iteration": it + 1, "samples": samples, "beta": beta, "loss": float(np.mean(losses)),
                "episode_len": float(np.mean(lens)) if lens else float("nan"), "terminated": n_term,
                "episodes": len(lens), "steps_per_s": steps * env.n / (t1 - t0)}
@@ -142,7 +153,7 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         last = row
         log(f"[distill] it {it + 1}/{it0 + iters} samples {samples / 1e6:.2f}M beta {beta:.3f} loss {row['loss']:.4f} "
             f"ep_len {row['episode_len']:.0f} term {n_term} sps {row['steps_per_s']:.0f}")
-        if (it + 1) % save_every == 0 or it + 1 == it0 + iters:
+        if d.is_main and ((it + 1) % save_every == 0 or it + 1 == it0 + iters):
             torch.save({"policy": student.state_dict(), "optimizer": opt.state_dict(), "iteration": it + 1,
                         "samples": samples}, ck_path)
             save_policy(out / "policy.pt", student, extra={"iteration": it + 1, "samples": samples,

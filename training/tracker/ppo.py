@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from tracker_node.policy import TrackerPolicy
+from training import distributed
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,7 @@ class PPO:
         rew_buf = np.zeros((T, n), dtype=np.float32)
         done_buf = np.zeros((T, n), dtype=np.float32)
         ep_returns, ep_lens, terms_acc, n_term, n_trunc = [], [], {}, 0, 0
-        self.policy.norm.update(torch.as_tensor(obs, device=self.device))
+        self._update_norm(obs)
         for k in range(T):
             o = torch.as_tensor(obs, device=self.device)
             with torch.no_grad():
@@ -66,7 +67,7 @@ class PPO:
             mu_buf[k] = d.mean.cpu().numpy()
             rew_buf[k], done_buf[k] = rew, done.astype(np.float32)
             obs = next_obs
-            self.policy.norm.update(torch.as_tensor(obs, device=self.device))
+            self._update_norm(obs)
             ep_returns += info["episode_return"].tolist()
             ep_lens += info["episode_len"].tolist()
             n_term += int(info["terminated"].sum())
@@ -91,10 +92,22 @@ class PPO:
                  "terminated": n_term, "truncated": n_trunc, **{f"r_{k}": v for k, v in terms_acc.items()}}
         return batch, obs, stats
 
+    def _update_norm(self, obs: np.ndarray) -> None:
+        """The observation normaliser sees every rank's batch (all-reduced moments): it stays equal on all ranks."""
+        x = torch.as_tensor(obs, device=self.device)
+        if distributed.state().enabled:
+            self.policy.norm.update_from_moments(*distributed.global_moments(x))
+        else:
+            self.policy.norm.update(x)
+
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         c = self.cfg
         N = batch["obs"].shape[0]
-        adv = (batch["adv"] - batch["adv"].mean()) / (batch["adv"].std() + 1e-8)
+        if distributed.state().enabled:  # the advantages of the global batch, normalised together
+            a_mean, a_std = distributed.global_mean_std(batch["adv"])
+        else:
+            a_mean, a_std = batch["adv"].mean(), batch["adv"].std()
+        adv = (batch["adv"] - a_mean) / (a_std + 1e-8)
         mb = N // c.minibatches
         kls, pls, vls = [], [], []
         for _ in range(c.epochs):
@@ -111,6 +124,7 @@ class PPO:
                 loss = pl + c.value_coef * vl - c.entropy * ent
                 self.opt.zero_grad()
                 loss.backward()
+                distributed.average_gradients(self.policy)  # every rank takes the global batch's step
                 torch.nn.utils.clip_grad_norm_(self.policy.parameters(), c.max_grad_norm)
                 self.opt.step()
                 with torch.no_grad():
@@ -119,6 +133,7 @@ class PPO:
                     s0, s1 = batch["sigma"], d.stddev
                     kl = (torch.log(s1 / s0) + (s0**2 + (batch["mu"][ix] - d.mean) ** 2) / (2 * s1**2) - 0.5
                           ).sum(-1).mean().item()
+                kl = distributed.mean_scalar(kl)  # one learning rate on every rank
                 kls.append(kl)
                 pls.append(pl.item())
                 vls.append(vl.item())

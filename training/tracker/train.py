@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from training import distributed
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.ppo import PPO, PPOConfig
 from tracker_node.policy import PolicyConfig, TrackerPolicy, save_policy
@@ -107,12 +108,18 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
           log=print, reset_std: float | None = None, init: Path | None = None) -> dict:
+    d = distributed.init(device or device_default())
+    device = distributed.device_for(device or device_default())
+    main_rank = d.is_main
+    if not main_rank:
+        log = lambda *_a, **_k: None  # noqa: E731 - rank 0 alone logs and writes
     out.mkdir(parents=True, exist_ok=True)
-    device = device or device_default()
-    torch.manual_seed(seed)
+    torch.manual_seed(seed)  # the same initial policy on every rank (broadcast below makes sure)
     torch.set_num_threads(1)
     bank = ReferenceBank(refs)
-    env_cfg = replace(EnvConfig(num_envs=num_envs, nthread=nthread, seed=seed, policy=policy_cfg), **(env_overrides or {}))
+    # each rank its own environments: a seed of its own (rank 0 = the single-process run)
+    env_cfg = replace(EnvConfig(num_envs=num_envs, nthread=nthread, seed=seed + 1000 * d.rank, policy=policy_cfg),
+                      **(env_overrides or {}))
     env = TrackingEnv(bank, env_cfg)
     policy = TrackerPolicy(policy_cfg)
     ppo = PPO(policy, ppo_cfg, device=device)
@@ -142,11 +149,14 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         with torch.no_grad():
             policy.log_std.fill_(math.log(reset_std))
         log(f"[tracker] action std reset to {reset_std}")
-    (out / "config.json").write_text(json.dumps({
-        "references": bank.names, "num_envs": num_envs, "seed": seed, "policy": asdict(policy_cfg),
-        "ppo": asdict(ppo_cfg), "env": {k: v for k, v in asdict(env_cfg).items() if k != "policy"},
-        "init": str(init) if init else None}, indent=2,
-        default=str))
+    distributed.broadcast_module(policy)
+    torch.manual_seed(seed + 1000 * d.rank)  # exploration noise of its own on each rank
+    if main_rank:
+        (out / "config.json").write_text(json.dumps({
+            "references": bank.names, "num_envs": num_envs, "seed": seed, "policy": asdict(policy_cfg),
+            "ppo": asdict(ppo_cfg), "env": {k: v for k, v in asdict(env_cfg).items() if k != "policy"},
+            "init": str(init) if init else None, "ranks": d.world, "num_envs_global": num_envs * d.world},
+            indent=2, default=str))
     csv_path = out / "curves.csv"
     writer = None
     obs = env.observe()
@@ -158,10 +168,14 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         t1 = time.monotonic()
         upd = ppo.update(batch)
         t2 = time.monotonic()
-        n = batch["obs"].shape[0]
+        n = batch["obs"].shape[0] * d.world  # the global batch
         samples += n
+        stats = {k: distributed.mean_scalar(v) if isinstance(v, float) else v for k, v in stats.items()}
         row = {"iteration": it + 1, "samples": samples, "collect_steps_per_s": n / (t1 - t0),
                "update_s": t2 - t1, **stats, **upd}
+        if not main_rank:
+            last = row
+            continue
         if writer is None:
             new = not csv_path.is_file()
             fh = open(csv_path, "a", newline="")

@@ -73,7 +73,12 @@ class RunningNorm(nn.Module):
 
     @torch.no_grad()
     def update(self, x: torch.Tensor) -> None:
-        b_mean, b_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        self.update_from_moments(x.mean(0), x.var(0, unbiased=False), x.shape[0])
+
+    @torch.no_grad()
+    def update_from_moments(self, b_mean: torch.Tensor, b_var: torch.Tensor, n) -> None:
+        """Merge a batch given by its mean, variance and size (several ranks' batches, all-reduced, merge
+        exactly as their concatenation would)."""
         delta = b_mean - self.mean
         tot = self.count + n
         self.mean += delta * n / tot
