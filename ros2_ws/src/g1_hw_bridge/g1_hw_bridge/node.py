@@ -47,7 +47,8 @@ from g1_hw_bridge.safety import Phase, SafetyConfig, SafetyStateMachine
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import robot_description_msg, state_messages, tf_message
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
+from styleg1_ros.realtime import (RT_PRIORITY_HELP, freeze_heap, parse_priority, percentiles_ms, prepare_process,
+                                   raise_thread_priority, write_stats)
 from styleg1_ros.run import Spin, run_node
 
 # RobotState.status per phase: the tracker ends a trial on SAFETY_STOP, and reads HOLD as a bridge not taking its
@@ -73,9 +74,7 @@ class HwBridgeOptions:
     policy_timeout_s: float = option(0.1, "no policy target for this long -> HOLD", lo=0.01, hi=5.0)
     damping_kd: float = option(8.0, "kd of the damping phase (kp 0)", lo=0.0, hi=20.0)
     gain_set: str = option("stiff", "gains of stand-up and hold (robot table gain set)")
-    rt_priority: str = option("auto", "realtime: SCHED_FIFO priority of the lowcmd thread (1-99, 'auto' = 20, "
-                              "'off'); falls back to nice -5, then to normal priority where the OS refuses",
-                              dynamic=True)
+    rt_priority: str = option("auto", RT_PRIORITY_HELP.format(thread="lowcmd"), dynamic=True)
     cpus: list[int] = option([], "pin the bridge process to these CPUs (empty: no pinning)")
     stats_out: Path | None = option(None, "write link / latency / CPU figures (JSON) at exit")
 
@@ -419,9 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         def on_stop() -> int:
             stats = node.stop()
             node.get_logger().info(f"hardware bridge stopping: {json.dumps(stats)}")
-            if node.args.stats_out:
-                node.args.stats_out.parent.mkdir(parents=True, exist_ok=True)
-                node.args.stats_out.write_text(json.dumps(stats, indent=2))
+            write_stats(node.args.stats_out, stats)
             return 0
         return Spin([(node, SingleThreadedExecutor()), (node.service_node, MultiThreadedExecutor(num_threads=2))],
                     on_stop=on_stop, notes=notes)

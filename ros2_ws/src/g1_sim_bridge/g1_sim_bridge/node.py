@@ -34,7 +34,8 @@ from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import (ground_truth_messages, reference_from_msg, robot_description_msg, state_messages,
                                   tf_message)
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
+from styleg1_ros.realtime import (RT_PRIORITY_HELP, freeze_heap, parse_priority, percentiles_ms, prepare_process,
+                                   raise_thread_priority, write_stats)
 from styleg1_ros.run import Spin, run_node
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
@@ -123,9 +124,7 @@ class BridgeOptions:
                                    "(realtime), and the simulator's stale-target period", lo=0.001, hi=1.0)
     gain_set: str = option("stiff", "default PD gains (robot table gain set)")
     randomize_seed: int = option(-1, ">= 0: domain randomisation draw", lo=-1, hi=2**31 - 1)
-    rt_priority: str = option("auto", "realtime: SCHED_FIFO priority of the physics thread (1-99, 'auto' = 20, "
-                              "'off'); falls back to nice -5, then to normal priority where the OS refuses",
-                              dynamic=True)
+    rt_priority: str = option("auto", RT_PRIORITY_HELP.format(thread="physics"), dynamic=True)
     cpus: list[int] = option([], "pin the bridge process to these CPUs (empty: no pinning)")
     stats_out: Path | None = option(None, "write loop timing / CPU figures (JSON) at exit")
 
@@ -383,9 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         def on_stop() -> int:
             stats = node.stop()
             node.get_logger().info(f"bridge stopping: {json.dumps(stats)}")
-            if node.args.stats_out:
-                node.args.stats_out.parent.mkdir(parents=True, exist_ok=True)
-                node.args.stats_out.write_text(json.dumps(stats, indent=2))
+            write_stats(node.args.stats_out, stats)
             return 1 if node.crashed else 0
         return Spin([(node, SingleThreadedExecutor())], alive=lambda: not node.crashed, on_stop=on_stop, notes=notes)
     return run_node("g1_sim_bridge", build, argv)

@@ -40,7 +40,8 @@ from styleg1_common.geometry import rpy_from_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import ground_truth_messages, tf_message, to_stamp
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import freeze_heap, parse_priority, percentiles_ms, prepare_process, raise_thread_priority
+from styleg1_ros.realtime import (RT_PRIORITY_HELP, freeze_heap, parse_priority, percentiles_ms, prepare_process,
+                                   raise_thread_priority, write_stats)
 from styleg1_ros.run import Spin, run_node
 
 MODE_MACHINE = 5  # the machine type a simulated G1 reports; the bridge echoes whatever the robot sends
@@ -58,9 +59,7 @@ class UnitreeSimOptions:
                                  lo=0.002, hi=1.0)
     gain_set: str = option("stiff", "gains of the initial hold (robot table gain set)")
     randomize_seed: int = option(-1, ">= 0: domain randomisation draw", lo=-1, hi=2**31 - 1)
-    rt_priority: str = option("auto", "realtime: SCHED_FIFO priority of the physics thread (1-99, 'auto' = 20, "
-                              "'off'); falls back to nice -5, then to normal priority where the OS refuses",
-                              dynamic=True)
+    rt_priority: str = option("auto", RT_PRIORITY_HELP.format(thread="physics"), dynamic=True)
     stats_out: Path | None = option(None, "write the link figures (JSON) at exit")
 
 
@@ -243,9 +242,7 @@ def main(argv: list[str] | None = None) -> int:
         def on_stop() -> int:
             stats = node.stop()
             node.get_logger().info(f"simulated robot stopping: {json.dumps(stats)}")
-            if node.args.stats_out:
-                node.args.stats_out.parent.mkdir(parents=True, exist_ok=True)
-                node.args.stats_out.write_text(json.dumps(stats, indent=2))
+            write_stats(node.args.stats_out, stats)
             return 0
         return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop, notes=notes)
     return run_node("unitree_sim", build, argv)

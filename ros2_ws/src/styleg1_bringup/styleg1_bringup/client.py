@@ -107,8 +107,9 @@ class GraphClient:
                 futs.append(cli.call_async(request))
 
     def run_action(self, action_type, name: str, goal, timeout: float = 600.0, feedback=None,
-                   abort: Abort | None = None):
-        """Send a goal and wait for its result; resends a goal that discovery lost (no answer in 10 s)."""
+                   abort: Abort | None = None, resend_after: float = 10.0):
+        """Send a goal and wait for its result; resends a goal that discovery lost (no answer in
+        ``resend_after`` s)."""
         import uuid
 
         from rclpy.action import ActionClient
@@ -135,7 +136,7 @@ class GraphClient:
         for _ in range(3):
             goal_id = UUID(uuid=list(uuid.uuid4().bytes))
             fut = cli.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
-            if self._wait(_AnyDone([fut, _Flag(lambda: bytes(goal_id.uuid) in seen)]), 10.0, abort):
+            if self._wait(_AnyDone([fut, _Flag(lambda: bytes(goal_id.uuid) in seen)]), resend_after, abort):
                 if fut.done():
                     handle = fut.result()
                 else:  # running (its feedback arrives) although its acceptance never reached us

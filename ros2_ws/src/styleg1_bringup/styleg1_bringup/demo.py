@@ -169,6 +169,15 @@ class MainJob:
             self.client.call(GenerateMotion, "/style_gen/generate", GenerateMotion.Request(), timeout=60, resend_after=2.0)
         elif name == "retarget_node":
             self.client.call(RetargetMotion, "/retarget/retarget", RetargetMotion.Request(), timeout=60, resend_after=2.0)
+        elif name == "tracker_node":
+            # a goal the restarted server refuses (no frames): the action's request and result channels are
+            # matched before the next trial sends its goal (a goal lost to discovery cost the trial 10 s)
+            from style_msgs.action import TrackReference
+            from style_msgs.msg import RobotReference
+
+            self.client.run_action(TrackReference, "/tracker/track",
+                                   TrackReference.Goal(reference=RobotReference(), reset_to_start=False), timeout=60,
+                                   resend_after=2.0)
         elif name in ROBOT_NODES[self.robot]:
             self.client.call(ResetSim, "/g1/reset", ResetSim.Request(mode=ResetSim.Request.MODE_DEFAULT), timeout=60,
                              resend_after=2.0)

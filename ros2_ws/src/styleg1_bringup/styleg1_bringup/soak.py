@@ -41,9 +41,11 @@ class SoakResult:
     bags_readable: int = 0
     processes_left: list[str] = field(default_factory=list)
     shm_segments_removed: int = 0
-    wall_first10_s: float = 0.0
+    wall_first10_s: float = 0.0      # mean wall time of the first ten clean trials
     wall_last10_s: float = 0.0
+    slow_trials: list[str] = field(default_factory=list)  # clean trials over 3x the median, with their stage times
     trial_walls_s: list[float] = field(default_factory=list)
+    stage_times: list[dict] = field(default_factory=list)
     total_s: float = 0.0
     stopped_early: str = ""
 
@@ -112,7 +114,7 @@ def run_soak(out: Path, trials: int = 120, kill_every: int = 3, malformed_every:
             victim = rng.choice(names) if rng.random() < 1.0 / kill_every else None
             killer = None
             if victim is not None:
-                delay = rng.uniform(0.0, 2.5)
+                delay = rng.uniform(0.0, 1.2)  # within a trial (about 1 s of wall time here)
 
                 def kill(victim=victim, delay=delay) -> None:
                     time.sleep(delay)
@@ -132,6 +134,7 @@ def run_soak(out: Path, trials: int = 120, kill_every: int = 3, malformed_every:
             if victim is None:
                 r.clean_trials += 1
                 r.trial_walls_s.append(wall)
+                r.stage_times.append(dict(o.timings))
                 if o.success:
                     r.clean_succeeded += 1
                 else:
@@ -157,6 +160,9 @@ def run_soak(out: Path, trials: int = 120, kill_every: int = 3, malformed_every:
                                          "g1_sim_bridge.node", "styleg1_bringup.recorder"))
     r.shm_segments_removed += clean_stale_segments()[0]
     walls = r.trial_walls_s
+    if walls:
+        med = sorted(walls)[len(walls) // 2]
+        r.slow_trials = [f"clean trial {k}: {w:.1f} s ({r.stage_times[k]})" for k, w in enumerate(walls) if w > 3 * med]
     n = min(10, len(walls) // 2)
     if n:
         r.wall_first10_s = sum(walls[:n]) / n

@@ -157,3 +157,18 @@ def percentiles_ms(values_s) -> dict:
     e = np.asarray(values_s, dtype=np.float64) * 1e3
     return {"n": int(e.size), "p50_ms": float(np.percentile(e, 50)), "p99_ms": float(np.percentile(e, 99)),
             "max_ms": float(e.max())}
+
+
+RT_PRIORITY_HELP = ("realtime: SCHED_FIFO priority of the {thread} thread (1-99, 'auto' = 20, 'off'); falls back to "
+                    "nice -5, then to normal priority where the OS refuses")
+
+
+def write_stats(path, stats: dict) -> None:
+    """A node's exit figures (``stats_out`` parameter) as JSON; nothing when no path was given."""
+    if not path:
+        return
+    import json
+    from pathlib import Path
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(stats, indent=2))
