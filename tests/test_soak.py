@@ -49,8 +49,10 @@ def test_stale_shared_memory_segments_are_found_and_removed(tmp_path):
         assert holder.stdout.readline().strip() == "held"
         assert sorted(p.name for p in stale_segments(root)) == ["fastrtps_bbbb_el", "fastrtps_port7001_el"]
         assert [p.name for p in orphan_segments(root)] == ["fastrtps_orphan"]
-        n, freed = clean_stale_segments(root)
-        assert n == 3 and freed == 210
+        n, freed = clean_stale_segments(root)  # by default never a segment without a lock file
+        assert n == 2 and freed == 200
+        assert sorted(p.name for p in root.iterdir()) == ["fastrtps_aaaa", "fastrtps_aaaa_el", "fastrtps_orphan"]
+        assert clean_stale_segments(root, orphans=True) == (1, 10)
         assert sorted(p.name for p in root.iterdir()) == ["fastrtps_aaaa", "fastrtps_aaaa_el"]
     finally:
         holder.kill()

@@ -7,6 +7,7 @@ Fast DDS keeps trying the dead ports. A segment whose ``_el`` lock nobody holds 
 lock file and its port mutex (what ``fastdds shm clean`` does, which the PyPI ROS 2 does not ship).
 
     python -m styleg1_ros.shm            # remove the stale segments, say how many
+    python -m styleg1_ros.shm --orphans  # also segments without any lock file (only with no ROS process running)
 """
 from __future__ import annotations
 
@@ -61,11 +62,15 @@ def orphan_segments(root: Path = SHM, min_age_s: float = 60.0) -> list[Path]:
     return out
 
 
-def clean_stale_segments(root: Path = SHM, min_age_s: float = MIN_AGE_S) -> tuple[int, int]:
-    """Remove every stale segment (its data, lock file and port mutex) and every orphan one; (segments removed,
-    bytes freed)."""
+def clean_stale_segments(root: Path = SHM, min_age_s: float = MIN_AGE_S, orphans: bool = False) -> tuple[int, int]:
+    """Remove every stale segment (its data, lock file and port mutex); (segments removed, bytes freed).
+
+    ``orphans`` also removes segments that have no lock file at all -- only safe when no Fast DDS process runs:
+    a live participant's port segment can lack one, and unlinking it cuts that participant off (measured: a soak
+    whose clean-up removed such segments lost every /g1/reset answer to the long-lived client for 60 s)."""
     n = freed = 0
-    for el in [*stale_segments(root, min_age_s), *(Path(f"{o}_el") for o in orphan_segments(root))]:
+    extra = [Path(f"{o}_el") for o in orphan_segments(root)] if orphans else []
+    for el in [*stale_segments(root, min_age_s), *extra]:
         base = el.name[:-len("_el")]
         for f in (root / base, el, root / f"sem.{base}_mutex"):
             try:
@@ -78,5 +83,7 @@ def clean_stale_segments(root: Path = SHM, min_age_s: float = MIN_AGE_S) -> tupl
 
 
 if __name__ == "__main__":
-    count, size = clean_stale_segments()
+    import sys
+
+    count, size = clean_stale_segments(orphans="--orphans" in sys.argv[1:])
     print(f"removed {count} stale Fast DDS shared-memory segments ({size / 1e6:.1f} MB)")
