@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C
-    from .protocol import generate_set, select_actions
+    from .protocol import generate_set, sampler_of, select_actions
     from .scores import load_judges, style_hits
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -36,7 +36,9 @@ def main(argv=None) -> int:
     ap.add_argument("--actions", type=int, default=64)
     ap.add_argument("--weights", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     ap.add_argument("--guidance", type=float, default=1.0)
-    ap.add_argument("--steps", type=int, default=20, help="DDIM steps (the node's default)")
+    ap.add_argument("--steps", type=int, default=None, help="schedule length (default: the node's sampler's)")
+    ap.add_argument("--sampler", choices=["content", "noise"], default="content",
+                    help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER); noise: sessions 4-7")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
@@ -63,7 +65,8 @@ def main(argv=None) -> int:
     rows = []
     for w in a.weights:
         by_action = {id(x): blend_embeddings([ea[x.exemplar], eb[c.key]], [w, 1.0 - w]) for x, c in zip(actions, second)}
-        gen = generate_set(bundle, index, actions, a.guidance, a.steps, embed=lambda x: by_action[id(x)])
+        gen = generate_set(bundle, index, actions, a.guidance, a.steps, embed=lambda x: by_action[id(x)],
+                           sampler=sampler_of(a.sampler))
         row = {"weight_A": w}
         feats = [g["features"] for g in gen]
         for k, (net, ck) in enumerate(judges, start=1):
@@ -72,7 +75,8 @@ def main(argv=None) -> int:
         rows.append(row)
         print(f"[blend_eval] w_A {w:.2f}: " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in row.items() if k != "weight_A"),
               flush=True)
-    res = {"actions": len(actions), "guidance": a.guidance, "steps": a.steps, "rows": rows, "wall_s": time.time() - t0}
+    res = {"actions": len(actions), "guidance": a.guidance, "steps": a.steps, "sampler": a.sampler, "rows": rows,
+           "wall_s": time.time() - t0}
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps(res, indent=2))

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .protocol import WALKING, Action, generate_set, select_actions
+from .protocol import WALKING, Action, generate_set, sampler_of, select_actions
 from .scores import kinematic_scores, paired, recognition_scores
 
 
@@ -67,8 +67,8 @@ def simulate(joints: list[np.ndarray], actions: list[Action], policy: Path | Non
             "sim_rollouts": r["rollouts"], "sim_infeasible": infeasible, "sim_policy_sha": r["policy_sha"]}
 
 
-def run_one(name: str, bundle_loader, index, actions, guidance: float, steps: int, net, ck, real_emb, cache: Path,
-            policy: Path | None, rollouts: int, workers: int) -> dict:
+def run_one(name: str, bundle_loader, index, actions, guidance: float, steps: int | None, net, ck, real_emb,
+            cache: Path, policy: Path | None, rollouts: int, workers: int, sampler=None) -> dict:
     cache.mkdir(parents=True, exist_ok=True)
     score_file = cache / f"{name}.json"
     if score_file.is_file():
@@ -90,7 +90,7 @@ def run_one(name: str, bundle_loader, index, actions, guidance: float, steps: in
         z = np.load(gen_file)
         gens = [{"features": z[f"f{i}"], "joints": z[f"j{i}"]} for i in range(len(actions))]
     else:
-        gens = generate_set(bundle_loader(), index, actions, guidance, steps)
+        gens = generate_set(bundle_loader(), index, actions, guidance, steps, sampler=sampler)
         np.savez_compressed(gen_file, **{f"f{i}": g["features"] for i, g in enumerate(gens)},
                             **{f"j{i}": g["joints"] for i, g in enumerate(gens)})
     t_gen = time.monotonic() - t0
@@ -150,7 +150,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", nargs="*", default=["full", "no_contact", "no_smooth", "no_both", "mcm_ldm"])
     ap.add_argument("--sweep", type=float, nargs="*", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     ap.add_argument("--actions", type=int, default=64)
-    ap.add_argument("--steps", type=int, default=50, help="DDIM steps")
+    ap.add_argument("--steps", type=int, default=None, help="DDIM schedule length (default: the sampler's)")
+    ap.add_argument("--sampler", choices=["content", "noise"], default="content",
+                    help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER: from the content at "
+                         "0.75, weight 2 lambda); noise: DDIM from pure noise, weight lambda (sessions 4-7)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data", default=None)
     ap.add_argument("--sim-rollouts", type=int, default=0, help="tracker rollouts per walking-type motion (0: no SR)")
@@ -168,8 +171,10 @@ def main(argv: list[str] | None = None) -> int:
     from .configs import VARIANTS
 
     torch.set_num_threads(a.threads)
+    sampler = sampler_of(a.sampler)
+    steps = a.steps or sampler.steps
     a.out.mkdir(parents=True, exist_ok=True)
-    cache = a.out / "cache" / f"a{a.actions}_s{a.seed}_k{a.steps}"
+    cache = a.out / "cache" / (f"a{a.actions}_s{a.seed}_k{steps}" + ("" if a.sampler == "noise" else f"_{a.sampler}"))
     index = C.load_index(a.data, 0)
     actions = select_actions(index, a.actions, a.seed)
     (cache).mkdir(parents=True, exist_ok=True)
@@ -195,13 +200,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[evaluate] {v}: {f} missing, skipped", flush=True)
             continue
         r = run_one(f"{v}_g{var.eval_guidance:g}", lambda f=f: GeneratorBundle.load(a.model_dir, f.name), index,
-                    actions, var.eval_guidance, a.steps, net, ck, real_emb, cache, policy, a.sim_rollouts, a.workers)
+                    actions, var.eval_guidance, steps, net, ck, real_emb, cache, policy, a.sim_rollouts, a.workers,
+                    sampler=sampler)
         r["label"] = f"{v} (λ={var.eval_guidance:g})"
         rows.append(r)
     if (a.model_dir / "denoiser.pt").is_file():
         for g in a.sweep:
-            r = run_one(f"full_g{g:g}", lambda: GeneratorBundle.load(a.model_dir), index, actions, g, a.steps, net,
-                        ck, real_emb, cache, policy, a.sim_rollouts, a.workers)
+            r = run_one(f"full_g{g:g}", lambda: GeneratorBundle.load(a.model_dir), index, actions, g, steps, net,
+                        ck, real_emb, cache, policy, a.sim_rollouts, a.workers, sampler=sampler)
             r["label"] = f"λ = {g:g}"
             sweep.append(r)
     wall = time.monotonic() - t0
@@ -212,14 +218,14 @@ def main(argv: list[str] | None = None) -> int:
             if pr:
                 pairs[base] = pr
     meta = {"command": " ".join(["python -m training.generator.evaluate"] + (argv if argv is not None else sys.argv[1:])),
-            "actions": a.actions, "steps": a.steps, "seed": a.seed, "sim_rollouts": a.sim_rollouts,
+            "actions": a.actions, "steps": steps, "sampler": a.sampler, "seed": a.seed, "sim_rollouts": a.sim_rollouts,
             "policy": str(policy), "wall_s": wall, "test_clips": len(real),
             "walking_actions": sum(x.content_label in WALKING for x in actions)}
     (a.out / "report.json").write_text(json.dumps({"meta": meta, "reference": ref_row, "variants": rows,
                                                     "sweep": sweep, "paired": pairs}, indent=2, default=float))
     md = ["# Generation evaluation (held-out test split)", "",
           f"Command: `{meta['command']}`  ", f"{a.actions} actions (content clip × exemplar of another style × seed) "
-          f"from the {len(real)} test clips; {a.steps} DDIM steps; SR over the {meta['walking_actions']} walking-type "
+          f"from the {len(real)} test clips; {steps}-step schedule, {a.sampler} sampler; SR over the {meta['walking_actions']} walking-type "
           f"actions × {a.sim_rollouts} rollouts (1 kHz PD, randomisation, pushes; policy `{policy}`); wall {wall:.0f} s.", "",
           "## Variants (paper tables 2 and 4)", "", table([ref_row] + rows, "model"), "",
           "Paired, same actions and noise: on how many actions the full model is lower than the other "

@@ -46,6 +46,9 @@ def main(argv=None) -> int:
     ap.add_argument("--actions", type=int, default=48)
     ap.add_argument("--guidance", type=float, nargs="*", default=[0.0, 1.0])
     ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--strength", type=float, nargs="*", default=[0.0],
+                    help="start from the content's latent noised to this fraction of the schedule (0: pure noise); "
+                         "each value is a run")
     ap.add_argument("--split", default="val", help="val for lever trials; test only for the final report")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--fmd-reference", default="train", help="split whose real dataset-2 clips FMD compares with")
@@ -74,11 +77,11 @@ def main(argv=None) -> int:
     print(f"[lever_eval] {a.split} split, {len(actions)} dataset-2 actions; real content clips: FMD "
           f"{real_content_fmd:.0f}", flush=True)
     rows = []
-    for g in a.guidance:
-        gen = generate_set(bundle, index, actions, g, a.steps)
+    for strength, g in [(st, g) for st in a.strength for g in a.guidance]:
+        gen = generate_set(bundle, index, actions, g, a.steps, strength=strength)
         r = recognition_scores(net, ck, [x["features"] for x in gen], actions, real_emb)
         k = kinematic_scores([x["joints"] for x in gen])
-        row = {"guidance": g, "SRA": r["SRA"], "leakage": r["SRA_content_style"], "CRA": r["CRA"], "FMD": r["FMD"],
+        row = {"guidance": g, "strength": strength, "SRA": r["SRA"], "leakage": r["SRA_content_style"], "CRA": r["CRA"], "FMD": r["FMD"],
                **k}
         if net2 is not None:
             r2 = recognition_scores(net2, ck2, [x["features"] for x in gen], actions, real_emb=None)
@@ -86,7 +89,7 @@ def main(argv=None) -> int:
             print(f"[lever_eval]   judge 2 ({a.judge2.parent.name}): SRA {100 * r2['SRA']:.1f} % leakage "
                   f"{100 * r2['SRA_content_style']:.1f} % CRA {100 * r2['CRA']:.1f} %", flush=True)
         rows.append(row)
-        print(f"[lever_eval] {den.name} lambda {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
+        print(f"[lever_eval] {den.name} strength {strength} lambda {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
               f"CRA {100 * row['CRA']:.1f} % FMD {row['FMD']:.0f} FSF {row['FSF']:.4f} contact {row['contact_fraction']:.2f}",
               flush=True)
     res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows,

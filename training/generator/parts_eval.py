@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C
-    from .protocol import generate_set, select_actions
+    from .protocol import generate_set, sampler_of, select_actions
     from .scores import load_judges, style_hits
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -35,7 +35,9 @@ def main(argv=None) -> int:
     ap.add_argument("--judges", type=Path, nargs="+", default=list(JUDGES))
     ap.add_argument("--actions", type=int, default=64)
     ap.add_argument("--guidance", type=float, default=1.0)
-    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=None, help="schedule length (default: the node's sampler's)")
+    ap.add_argument("--sampler", choices=["content", "noise"], default="content",
+                    help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER); noise: sessions 4-7")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -43,7 +45,7 @@ def main(argv=None) -> int:
     index = C.load_index(None, 0, None)
     actions = select_actions(index, a.actions, 0, split="test", dataset="dataset-2")
     bundle = GeneratorBundle.load(a.model_dir)
-    gen = generate_set(bundle, index, actions, a.guidance, a.steps)
+    gen = generate_set(bundle, index, actions, a.guidance, a.steps, sampler=sampler_of(a.sampler))
     content = [index.data(x.content).features[:x.frames].astype(np.float64) for x in actions]
     sets = {"content": content, "whole body": [g["features"].astype(np.float64) for g in gen],
             "upper body only": [compose(c, g["features"].astype(np.float64), "upper") for c, g in zip(content, gen)]}
@@ -62,7 +64,8 @@ def main(argv=None) -> int:
             row[f"SRA_judge{k}"] = style_hits(net, ck, feats, [x.target_style for x in actions])
         rows.append(row)
         print(f"[parts_eval] {name}: " + ", ".join(f"{k} {v:.4f}" for k, v in row.items() if k != "set"), flush=True)
-    res = {"actions": len(actions), "guidance": a.guidance, "steps": a.steps, "rows": rows, "wall_s": time.time() - t0}
+    res = {"actions": len(actions), "guidance": a.guidance, "steps": a.steps, "sampler": a.sampler, "rows": rows,
+           "wall_s": time.time() - t0}
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps(res, indent=2))

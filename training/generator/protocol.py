@@ -45,9 +45,20 @@ def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frame
     return out
 
 
-def generate_set(bundle, index, actions: list[Action], guidance: float, steps: int, embed=None) -> list[dict]:
+def sampler_of(name: str):
+    """"content" (the node's sampler) or "noise" (sessions 4-7: DDIM from pure noise, weight lambda)."""
+    from style_gen_node.pipeline import NOISE_SAMPLER, PRODUCT_SAMPLER
+
+    return {"content": PRODUCT_SAMPLER, "noise": NOISE_SAMPLER}[name]
+
+
+def generate_set(bundle, index, actions: list[Action], guidance: float, steps: int | None, embed=None,
+                 strength: float = 0.0, sampler=None) -> list[dict]:
     """Raw features (T, 263) and joints (T, 22, 3, generator frame) per action; same noise per seed.
-    ``embed(action)`` overrides the style condition (default: the action's exemplar's embedding)."""
+    ``embed(action)`` overrides the style condition (default: the action's exemplar's embedding). With a
+    ``sampler`` (``style_gen_node.pipeline.Sampler``) ``guidance`` is the request's lambda, served as the node
+    serves it (``steps`` None: the sampler's); without, ``guidance`` is the raw weight and ``strength`` the start
+    (the lever trials' knobs)."""
     import torch
 
     out = []
@@ -56,6 +67,9 @@ def generate_set(bundle, index, actions: list[Action], guidance: float, steps: i
         emb = (embed(a) if embed is not None else
                bundle.style_embedding(bundle.normalize(index.data(a.exemplar).features)))[None]
         with torch.no_grad():
-            f, j = bundle.generate(x, emb, guidance, a.seed, steps)
+            if sampler is not None:
+                f, j = bundle.stylize(x, emb, guidance, a.seed, sampler, steps)
+            else:
+                f, j = bundle.generate(x, emb, guidance, a.seed, steps, strength=strength)
         out.append({"features": f[0].cpu().numpy().astype(np.float32), "joints": j[0].cpu().numpy().astype(np.float32)})
     return out

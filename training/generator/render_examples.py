@@ -42,8 +42,11 @@ def main(argv: list[str] | None = None) -> int:
     for style in a.styles:
         ex = sorted((c for c in test if c.style == style), key=lambda c: (c.content != "walk", c.key))[0]
         xe = index.data(ex).features[:a.frames]
-        _, j = bundle.generate(bundle.normalize(xc)[None], bundle.style_embedding(bundle.normalize(xe))[None],
-                               a.guidance, 0, 50)
+        from style_gen_node.pipeline import PRODUCT_SAMPLER
+
+        # as the node serves it (its sampler: from the content at 0.75, weight 2 lambda)
+        _, j = bundle.stylize(bundle.normalize(xc)[None], bundle.style_embedding(bundle.normalize(xe))[None],
+                              a.guidance, 0, PRODUCT_SAMPLER)
         clips = [F.joints_from_features(xc), F.joints_from_features(xe),
                  j[0].numpy()]
         short = lambda k: k.replace("dataset-1_", "d1 ").replace("dataset-2_", "d2 ")  # noqa: E731

@@ -73,28 +73,51 @@ def branches_for(guidance: float) -> str:
     return "uncond" if guidance == 0.0 else "cond" if guidance == 1.0 else "both"
 
 
+def sampling_timesteps(schedule: NoiseSchedule, steps: int, t_start: int | None = None) -> list[int]:
+    """The descending timesteps of a run: the ``steps``-step DDIM schedule, or -- starting from a noised clean
+    latent at ``t_start`` -- ``t_start`` followed by the schedule's steps below it."""
+    ts = schedule.ddim_timesteps(steps).tolist()
+    if t_start is None:
+        return ts
+    if not 0 < t_start < schedule.num_train_timesteps:
+        raise ValueError(f"t_start must be in 1..{schedule.num_train_timesteps - 1}, got {t_start}")
+    return [int(t_start)] + [t for t in ts if t < t_start]
+
+
 @torch.no_grad()
 def ddim_sample(model: Denoiser, cond: Conditions, schedule: NoiseSchedule, steps: int = 50, guidance: float = 1.0,
-                seed: int | None = 0, noise: torch.Tensor | None = None, batched_cfg: bool | None = None) -> torch.Tensor:
+                seed: int | None = 0, noise: torch.Tensor | None = None, batched_cfg: bool | None = None,
+                x_start: torch.Tensor | None = None, t_start: int | None = None) -> torch.Tensor:
     """Sample clean latents ``(B, S, latent_dim)`` for the conditions ``cond`` (B rows).
 
     ``noise`` (B, S, latent_dim) overrides the seeded start noise. ``batched_cfg=True`` forces the
-    2B-row guided pass even for lambda in {0, 1} (tests compare both paths).
+    2B-row guided pass even for lambda in {0, 1} (tests compare both paths). ``x_start`` (a clean latent,
+    e.g. the content clip's) with ``t_start``: the run starts from it noised to ``t_start`` instead of from pure
+    noise (SDEdit), so the steps that decide the motion's quality -- the high-noise ones, where the denoiser
+    leans on the trajectory alone -- begin from real motion; each step's alpha_bar_prev is that of the next
+    step actually taken (1 after the last), which for the plain schedule is the usual stride.
     """
     B = cond.content.shape[0]
     cfg = model.cfg
     if noise is None:
         g = torch.Generator().manual_seed(int(seed or 0))
         noise = torch.randn(B, cfg.latent_tokens, cfg.latent_dim, generator=g)
-    x = noise.to(cond.content.device, torch.float32)
-    ts = schedule.ddim_timesteps(steps)
+    noise = noise.to(cond.content.device, torch.float32)
+    ts = sampling_timesteps(schedule, steps, t_start if x_start is not None else None)
+    ac = schedule.alphas_cumprod
+    if x_start is not None:
+        ab0 = float(ac[ts[0]])
+        x = ab0 ** 0.5 * x_start.to(noise.device, torch.float32) + (1.0 - ab0) ** 0.5 * noise
+    else:
+        x = noise
     br = "both" if batched_cfg else branches_for(guidance)
-    plan = model.plan(cond, ts.to(x.device), br)
-    for n, t in enumerate(ts.tolist()):
+    plan = model.plan(cond, torch.as_tensor(ts, dtype=torch.int64, device=x.device), br)
+    for n, t in enumerate(ts):
         if br == "both":
             eps = model.step(plan, n, torch.cat([x, x]))
             eps = guide(eps[:B], eps[B:], guidance)
         else:
             eps = model.step(plan, n, x)
-        x = ddim_step(x, eps, float(schedule.alphas_cumprod[t]), schedule.prev_alpha_bar(t, steps))
+        ab_prev = float(ac[ts[n + 1]]) if n + 1 < len(ts) else 1.0
+        x = ddim_step(x, eps, float(ac[t]), ab_prev)
     return x

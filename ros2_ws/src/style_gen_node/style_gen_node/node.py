@@ -30,6 +30,7 @@ from styleg1_ros.run import Spin, run_node
 
 from styleg1_common.paths import data_root, repo_root
 from human_motion.skeleton import SMPL22_JOINT_NAMES
+from .pipeline import PRODUCT_SAMPLER, Sampler
 from .service import GeneratorService, Request, Result, ServiceConfig
 
 
@@ -42,8 +43,13 @@ class GenOptions:
     allowed_root: list[str] = option([], "folders BVH paths may come from (default: shared data root and repo)")
     max_guidance: float = option(5.0, "largest guidance scale a request may ask for", lo=0.0, hi=50.0)
     max_steps: int = option(1000, "most sampling steps a request may ask for", lo=1, hi=1000)
-    default_steps: int = option(20, "DDIM steps of a request that asks for 0 (20: within noise of 50, "
-                                "reports/evaluation/report.md)", lo=1, hi=1000)
+    default_steps: int = option(PRODUCT_SAMPLER.steps, "DDIM schedule length of a request that asks for 0 (10 from "
+                                "the content at 0.75 runs 8 steps: as good as 20, reports/evaluation/report.md)",
+                                lo=1, hi=1000)
+    sampler_start: float = option(PRODUCT_SAMPLER.start, "start from the content's latent noised to this fraction of "
+                                  "the schedule (0: pure noise, the paper's sampler)", lo=0.0, hi=0.99)
+    guidance_gain: float = option(PRODUCT_SAMPLER.guidance_gain, "guidance weight per unit of lambda (2 with the "
+                                  "content start, 1 from pure noise)", lo=0.0, hi=10.0)
     queue_depth: int = option(100, "requests held while one is generated", lo=1, hi=10000)
     threads: int = option(1, "torch threads", lo=1, hi=256)
 
@@ -71,8 +77,9 @@ class StyleGenNode(Node):
 
         torch.set_num_threads(args.threads)
         roots = [Path(r) for r in args.allowed_root] or [data_root(), repo_root()]
+        sampler = Sampler(steps=args.default_steps, start=args.sampler_start, guidance_gain=args.guidance_gain)
         cfg = ServiceConfig(allowed_roots=roots, max_guidance=args.max_guidance, max_steps=args.max_steps,
-                            default_steps=args.default_steps)
+                            sampler=sampler)
         self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser)
         spec = TOPICS["/style_gen/motion"]
         self.pub = self.create_publisher(HumanMotion, spec.name, spec.qos())

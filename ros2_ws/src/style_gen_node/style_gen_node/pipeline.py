@@ -33,6 +33,32 @@ TRAIN_COMMANDS = ("python -m training.generator.train_vae && python -m training.
                   "python -m training.generator.train_diffusion --config full && python -m style_gen_node.library")
 
 
+@dataclass(frozen=True)
+class Sampler:
+    """How a request's style intensity lambda becomes a sampling run: the one definition the node, the evaluation
+    and the renders share.
+
+    The product sampler starts from the content clip's own latent noised to ``start`` of the schedule (SDEdit):
+    measured on the dataset-2 validation protocol, the motion's quality is decided at high noise, where the
+    denoiser leans on the trajectory alone, and starting there from real motion lowers FMD 836 -> 659 and FSF
+    0.0071 -> 0.0061 at equal or better SRA / CRA (reports/evaluation/report.md, 'Session 8'). Starting from
+    the content keeps more of it, so the guidance weight is ``guidance_gain`` x lambda (2, chosen on validation so
+    that lambda = 1 transfers the style as the pure-noise sampler did: SRA 79 vs 71 %). ``steps`` is the schedule's
+    length; from ``start`` = 0.75 a 10-step schedule runs 8 steps (as good as 20 there: same SRA / CRA / FMD).
+    """
+
+    steps: int = 10
+    start: float = 0.75          # 0: pure noise (the paper's sampler)
+    guidance_gain: float = 2.0   # guidance weight = gain x lambda
+
+    def weight(self, lam: float) -> float:
+        return float(self.guidance_gain * lam)
+
+
+PRODUCT_SAMPLER = Sampler()
+NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0)  # sessions 4-7: DDIM from pure noise, weight = lambda
+
+
 def default_model_dir() -> Path:
     env = os.environ.get(MODEL_DIR_ENV)
     return Path(env) if env else repo_root() / "models" / "generator"
@@ -142,12 +168,22 @@ class GeneratorBundle:
 
     # ------------------------------------------------------------------ generation
     @torch.no_grad()
+    def stylize(self, content_norm: torch.Tensor, style_emb: torch.Tensor, lam: float = 1.0, seed: int = 0,
+                sampler: Sampler = PRODUCT_SAMPLER, steps: int | None = None,
+                content_latent: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``generate`` at style intensity ``lam`` through ``sampler`` (what a request is served with)."""
+        return self.generate(content_norm, style_emb, sampler.weight(lam), seed, steps or sampler.steps,
+                             content_latent=content_latent, strength=sampler.start)
+
+    @torch.no_grad()
     def generate(self, content_norm: torch.Tensor, style_emb: torch.Tensor, guidance: float = 1.0, seed: int = 0,
                  steps: int = 50, content_latent: torch.Tensor | None = None,
-                 noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                 noise: torch.Tensor | None = None, strength: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
         """content_norm (B, T, 263), style_emb (B, E) -> (raw features (B, T, 263), joints (B, T, 22, 3)).
 
-        Joints are in the generator frame (y up, metres), recovered with ``J(.)``.
+        Joints are in the generator frame (y up, metres), recovered with ``J(.)``. ``strength`` in (0, 1): start
+        the sampler from the content clip's own latent (root included) noised to ``strength`` of the schedule
+        instead of from pure noise (0: pure noise).
         """
         x = content_norm.to(self.device)
         B, T, _ = x.shape
@@ -158,7 +194,14 @@ class GeneratorBundle:
         if noise is None:
             g = torch.Generator().manual_seed(int(seed))
             noise = torch.randn(B, self.denoiser.cfg.latent_tokens, self.denoiser.cfg.latent_dim, generator=g)
-        z = ddim_sample(self.denoiser, cond, self.schedule, steps, guidance, noise=noise)
+        x_start = t_start = None
+        if strength and strength > 0.0:
+            if not strength < 1.0:
+                raise ValueError(f"strength must be in [0, 1), got {strength}")
+            x_start = self.vae.encode_mean(x)
+            t_start = int(round(strength * (self.schedule.num_train_timesteps - 1)))
+        z = ddim_sample(self.denoiser, cond, self.schedule, steps, guidance, noise=noise, x_start=x_start,
+                        t_start=t_start)
         feats = self.stats.denormalize(self.vae.decode(z, T))
         return feats, F.recover_from_ric(feats)
 

@@ -27,7 +27,7 @@ from human_motion.parts import PARTS, compose
 from styleg1_common.paths import data_root, repo_root
 
 from .blend import blend_embeddings, is_blend, parse_blend
-from .pipeline import TRAIN_COMMANDS, GeneratorBundle, NotTrained
+from .pipeline import PRODUCT_SAMPLER, TRAIN_COMMANDS, GeneratorBundle, NotTrained, Sampler
 
 
 class RequestError(ValueError):
@@ -39,9 +39,9 @@ class ServiceConfig:
     allowed_roots: list[Path] = field(default_factory=lambda: [data_root(), repo_root()])
     max_guidance: float = 5.0
     max_steps: int = 1000
-    # 20 DDIM steps: SRA, leakage, CRA, FMD and FSF within noise of 50 on the dataset-2 validation and test
-    # protocols (reports/evaluation/report.md, 'Fewer sampling steps'), at ~0.4x the latency
-    default_steps: int = 20
+    # how lambda becomes a sampling run (pipeline.Sampler: start from the content at 0.75, weight 2 lambda, a
+    # 10-step schedule); a request's steps = 0 takes the sampler's
+    sampler: Sampler = PRODUCT_SAMPLER
     min_content_s: float = 1.0
     min_style_s: float = 1.0
     max_bvh_bytes: int = B.DEFAULT_MAX_BYTES
@@ -139,9 +139,9 @@ class GeneratorService:
         seed = int(req.seed)
         if seed < 0:
             raise RequestError(f"seed {seed} must be >= 0")
-        steps = int(req.steps) or c.default_steps
+        steps = int(req.steps) or c.sampler.steps
         if not 1 <= steps <= c.max_steps:
-            raise RequestError(f"steps {steps} out of range [1, {c.max_steps}] (0 = default {c.default_steps})")
+            raise RequestError(f"steps {steps} out of range [1, {c.max_steps}] (0 = default {c.sampler.steps})")
         if req.style_parts not in ("", *PARTS):
             raise RequestError(f"style_parts {req.style_parts!r}: expected '' (whole body) or one of {list(PARTS)}")
         dur = float(req.duration_s)
@@ -261,7 +261,8 @@ class GeneratorService:
         x = content.features[:T][None]
         latent = content.latent[None] if content.latent is not None and T == T_avail else None
         emb = style.embedding if style.embedding is not None else b.style_embedding(style.features)
-        feats, joints = b.generate(x, emb[None], g, seed, steps, content_latent=latent)
+        sampler = self.config.sampler
+        feats, joints = b.stylize(x, emb[None], g, seed, sampler, steps, content_latent=latent)
         feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
         if req.style_parts:
             # part-wise style: the content's features outside the styled part (human_motion.parts)
@@ -271,7 +272,9 @@ class GeneratorService:
             notes.append(f"style on the {req.style_parts} body only")
         if not (np.isfinite(feats).all() and np.isfinite(joints).all()):
             raise RequestError("generation produced non-finite values (checkpoint broken?)")
-        msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g}, seed {seed}"
+        how = (f"from the content noised to {sampler.start:g}, guidance weight {sampler.weight(g):g}"
+               if sampler.start > 0 else f"guidance weight {sampler.weight(g):g}")
+        msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g} ({how}), seed {seed}"
         if notes:
             msg += "; " + "; ".join(notes)
         return Result(True, msg, B.generator_to_rep103(joints).astype(np.float32), feats.astype(np.float32), FPS,
