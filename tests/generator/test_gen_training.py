@@ -152,6 +152,18 @@ def test_training_scripts_run_resume_and_export(tmp_path, shared_bvh):
     assert meta["steps"] == 3 and meta["pair_prob"] == 1.0 and meta["pair_from_step"] == 2
     assert train_diffusion.main(common + ["--config", "mcm_ldm", "--steps", "1", "--batch", "2",
                                           "--state-dir", str(runs / "mc")]) == 0
+    # a weight average: exported instead of the last weights, kept in the state, resumed from it
+    assert train_diffusion.main(common + ["--steps", "2", "--batch", "2", "--state-dir", str(runs / "ema"),
+                                          "--config", "no_smooth", "--ema", "0.5"]) == 0
+    st = torch.load(runs / "ema" / "last.pt", weights_only=True)
+    exported = torch.load(out / "denoiser_no_smooth.pt", weights_only=True)
+    assert exported["meta"]["ema"] == 0.5 and "ema" in st["extra"]
+    floats = [k for k, v in st["model"].items() if v.is_floating_point()]
+    assert all(torch.allclose(exported["state_dict"][k].float(), st["extra"]["ema"][k], atol=1e-2) for k in floats)
+    assert any(not torch.equal(st["model"][k], st["extra"]["ema"][k]) for k in floats)  # the average lags the last step
+    assert train_diffusion.main(common + ["--steps", "3", "--batch", "2", "--state-dir", str(runs / "ema"),
+                                          "--config", "no_smooth", "--ema", "0.5"]) == 0
+    assert torch.load(out / "denoiser_no_smooth.pt", weights_only=True)["meta"]["steps"] == 3
     # the same script under torchrun, 2 CPU ranks (gloo): rank 0 alone writes the curves and the export
     import os
     import socket

@@ -54,6 +54,51 @@ def load_state(path: Path, model: torch.nn.Module, opt: torch.optim.Optimizer, d
     return int(st["step"]), dict(st.get("extra", {}))
 
 
+class Ema:
+    """An exponential moving average of a model's floating-point weights (what gets exported when on).
+
+    Single checkpoints of the denoiser 200 steps apart scored FMD 827, 831, 650, 699 and 762 on the same validation
+    actions; the average of the weights is what a lever should be judged and shipped by
+    (reports/evaluation/fmd_probe.md)."""
+
+    def __init__(self, model: torch.nn.Module, decay: float) -> None:
+        if not 0.0 < decay < 1.0:
+            raise ValueError(f"EMA decay must be in (0, 1), got {decay}")
+        self.decay = decay
+        self.shadow = {k: v.detach().clone().float() for k, v in model.state_dict().items() if v.is_floating_point()}
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        for k, v in model.state_dict().items():
+            if k in self.shadow:
+                self.shadow[k].mul_(self.decay).add_(v.detach().float(), alpha=1.0 - self.decay)
+
+    def state_dict(self) -> dict:
+        return {k: v.clone() for k, v in self.shadow.items()}
+
+    def load_state_dict(self, sd: dict) -> None:
+        missing = set(self.shadow) - set(sd)
+        if missing:
+            raise ValueError(f"EMA state lacks {sorted(missing)[:3]}")
+        self.shadow = {k: sd[k].detach().clone().float().to(self.shadow[k].device) for k in self.shadow}
+
+    class _Applied:
+        def __init__(self, ema: "Ema", model: torch.nn.Module) -> None:
+            self.ema, self.model = ema, model
+
+        def __enter__(self):
+            self.backup = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
+            self.model.load_state_dict({**self.backup, **{k: v.to(self.backup[k].dtype) for k, v in self.ema.shadow.items()}})
+            return self.model
+
+        def __exit__(self, *exc) -> None:
+            self.model.load_state_dict(self.backup)
+
+    def applied(self, model: torch.nn.Module) -> "Ema._Applied":
+        """``with ema.applied(model):`` the model holds the averaged weights (restored afterwards)."""
+        return Ema._Applied(self, model)
+
+
 class CurveLog:
     """Append-only CSV of training curves (one row per logged step); survives resumes."""
 

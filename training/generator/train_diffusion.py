@@ -58,6 +58,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    "<out>/denoiser[_<config>].pt (lever trials beside the shipped set)")
     p.add_argument("--init", type=Path, default=None, help="start a fresh run from this loadable denoiser checkpoint "
                    "(fine-tuning; ignored when the state dir already holds a state)")
+    p.add_argument("--ema", type=float, default=0.0,
+                   help="keep an exponential moving average of the weights with this decay (e.g. 0.995) and export "
+                        "it instead of the last step's weights; 0 = off")
     p.add_argument("--pair-prob", type=float, default=0.0,
                    help="share of training items whose content condition comes from the same content in another "
                         "style (the dataset docstring says why); 0 = pure self-reconstruction")
@@ -160,6 +163,15 @@ def export(a, variant: Variant, den: Denoiser, cfg, index, vck: dict, sck: dict,
     return out
 
 
+def export_averaged(a, variant: Variant, den: Denoiser, ema, cfg, index, vck: dict, sck: dict, step: int,
+                    wall_s: float, vals: dict) -> Path:
+    """``export`` of the weight average when one is kept (its decay in the meta), else of the weights."""
+    if ema is None:
+        return export(a, variant, den, cfg, index, vck, sck, step, wall_s, vals)
+    with ema.applied(den):
+        return export(a, variant, den, cfg, index, vck, sck, step, wall_s, {**vals, "ema": ema.decay})
+
+
 def resume(state: Path, den: Denoiser, opt, device, vae_uid: str) -> tuple[int, dict]:
     """Continue from ``state`` only if it was trained against this VAE: a denoiser state of another latent
     would either not load (other shape) or silently learn on top of a meaningless start."""
@@ -220,6 +232,12 @@ def main(argv=None) -> int:
         pair_from = step
     schedule = {"pair_prob": a.pair_prob, "pair_from_step": pair_from, **init_rec}
     distributed.broadcast_module(den)
+    ema = C.Ema(den, a.ema) if a.ema > 0 else None
+    if ema is not None and "ema" in extra:
+        ema.load_state_dict(extra["ema"])
+    elif ema is not None and step:
+        print(f"[diffusion:{variant.name}] the state has no weight average yet: it starts from step {step}", flush=True)
+    extra.pop("ema", None)
     if step and d.is_main:
         print(f"[diffusion:{variant.name}] resuming from {state} at step {step}", flush=True)
     if d.is_main:
@@ -245,6 +263,8 @@ def main(argv=None) -> int:
         distributed.average_gradients(den)
         torch.nn.utils.clip_grad_norm_(den.parameters(), 1.0)
         opt.step()
+        if ema is not None:
+            ema.update(den)
         step += 1
         if not d.is_main:
             continue
@@ -260,12 +280,14 @@ def main(argv=None) -> int:
         prog(step, **parts, **vals)
         if step % a.save_every == 0 or step == a.steps:
             C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0, "vae_uid": vck["uid"],
-                                                   **schedule})
+                                                   **schedule, **({"ema": ema.state_dict()} if ema else {})})
             if a.export_every and step % a.export_every == 0:
-                export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})
+                export_averaged(a, variant, den, ema, cfg, index, vck, sck, step, wall0 + time.time() - t0,
+                                {**vals, **schedule})
     if not d.is_main:
         return 0
-    out = export(a, variant, den, cfg, index, vck, sck, step, wall0 + time.time() - t0, {**vals, **schedule})
+    out = export_averaged(a, variant, den, ema, cfg, index, vck, sck, step, wall0 + time.time() - t0,
+                          {**vals, **schedule})
     print(f"[diffusion:{variant.name}] wrote {out} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 
