@@ -21,19 +21,15 @@ import argparse
 import json
 import multiprocessing as mp
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from g1_robot import CONTROL_PERIOD_S
+from tracker_node.offline import RolloutConfig, run_rollout
 
 
-@dataclass(frozen=True)
-class EvalConfig:
-    push_interval_s: tuple[float, float] = (1.0, 3.0)
-    push_velocity: float = 0.3      # m/s, horizontal velocity push (evaluation: milder than training)
-    randomize: bool = True
+EvalConfig = RolloutConfig  # the rollout's perturbations (tracker_node.offline), under the name the flags use
 
 
 _WORKER: dict = {}
@@ -106,51 +102,11 @@ def controller_for(ref):
     return next(iter(ex.values()))
 
 
-def reset_like_the_bridge(sim, ref, frame: int) -> None:
-    """The reset the deployed path does (tracker_node asks /g1/reset for MODE_REFERENCE_FRAME, placed on the
-    ground): the same frame pose as the bridge's (``G1Reference.frame_pose``), root velocities included, so
-    offline and deployed trials start from the same state (tests/tracker/test_tracker_ros.py checks they run
-    alike)."""
-    pose = ref.frame_pose(frame)
-    sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
-              root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, place_on_ground=True)
-
-
 def rollout(ref_path: str, seed: int, cfg: EvalConfig = EvalConfig()) -> dict:
     from g1_robot.reference import G1Reference
 
-    sim = _WORKER["sim"]
     ref = G1Reference.load(Path(ref_path))
-    ctl = controller_for(ref)
-    rng = np.random.default_rng(seed)
-    if cfg.randomize:
-        sim.randomize(seed)
-    else:
-        sim.clear_randomization()
-    reset_like_the_bridge(sim, ref, 0)
-    ctl.start(ref, sim.sim_time)
-    next_push = rng.uniform(*cfg.push_interval_s)
-    steps = int(np.ceil(ref.duration / CONTROL_PERIOD_S)) + 2
-    res = None
-    ticks = 0
-    for _ in range(steps):
-        st = sim.state()
-        res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status))
-        if res.done:
-            break
-        if res.command is not None:
-            sim.set_targets(res.command.positions, kp=res.command.kp, kd=res.command.kd)
-            ticks += 1
-        if sim.sim_time >= next_push and cfg.push_velocity > 0:
-            a = rng.uniform(0, 2 * np.pi)
-            sim.push_velocity([cfg.push_velocity * rng.uniform(0.5, 1.0) * np.cos(a),
-                               cfg.push_velocity * rng.uniform(0.5, 1.0) * np.sin(a), 0.0])
-            next_push = sim.sim_time + rng.uniform(*cfg.push_interval_s)
-        sim.advance(CONTROL_PERIOD_S)
-    assert res is not None
-    return {"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
-            "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
-            "progress": res.progress, "ticks": ticks}
+    return run_rollout(_WORKER["sim"], controller_for(ref), ref, seed, cfg)
 
 
 def _run(args) -> dict:

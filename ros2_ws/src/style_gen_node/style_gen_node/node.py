@@ -95,9 +95,12 @@ class StyleGenNode(Node):
 
     def on_generate(self, req: GenerateMotion.Request, res: GenerateMotion.Response) -> GenerateMotion.Response:
         r = self.core.handle(Request(req.content, req.style, float(req.guidance_scale), int(req.seed),
-                                     int(req.steps), float(req.duration_s), str(req.style_parts)))
+                                     int(req.steps), float(req.duration_s), str(req.style_parts),
+                                     bool(req.auto_guidance), float(req.min_success)))
         self.served += 1
         res.success, res.message, res.generation_time_s = r.success, r.message, float(r.generation_time_s)
+        res.chosen_guidance, res.predicted_success = float(r.guidance_scale), float(r.predicted_success)
+        res.intensity_trials = list(r.intensity_trials)
         if r.success:
             res.motion = to_msg(r, self.get_clock().now().to_msg())
             self.pub.publish(res.motion)

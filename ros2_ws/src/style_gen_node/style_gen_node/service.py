@@ -42,6 +42,9 @@ class ServiceConfig:
     # how lambda becomes a sampling run (pipeline.Sampler: start from the content at 0.75, weight 2 lambda, a
     # 10-step schedule); a request's steps = 0 takes the sampler's
     sampler: Sampler = PRODUCT_SAMPLER
+    # auto lambda (intensity.py): the tracking policy whose success is predicted, and its rollouts per candidate
+    tracker_policy: Path | None = field(default_factory=lambda: repo_root() / "models/tracker/walk_generalist/policy.pt")
+    predictor_rollouts: int = 4
     min_content_s: float = 1.0
     min_style_s: float = 1.0
     max_bvh_bytes: int = B.DEFAULT_MAX_BYTES
@@ -56,6 +59,8 @@ class Request:
     steps: int = 0
     duration_s: float = 0.0
     style_parts: str = ""  # "" whole body, "upper" or "lower" (human_motion.parts)
+    auto_guidance: bool = False  # the largest lambda <= guidance_scale whose motion stays executable (intensity.py)
+    min_success: float = 0.0     # auto: predicted tracking success bound (0 = default 0.95)
 
 
 @dataclass
@@ -70,6 +75,8 @@ class Result:
     style: str = ""
     guidance_scale: float = float("nan")
     seed: int = -1
+    predicted_success: float = float("nan")     # auto lambda: of the chosen motion
+    intensity_trials: list[str] = field(default_factory=list)  # auto lambda: every candidate and its verdict
 
     @property
     def num_frames(self) -> int:
@@ -147,6 +154,11 @@ class GeneratorService:
         dur = float(req.duration_s)
         if not math.isfinite(dur) or dur < 0.0:
             raise RequestError(f"duration_s {dur} must be finite and >= 0 (0 = the content's length)")
+        ms = float(req.min_success)
+        if req.auto_guidance and not (math.isfinite(ms) and 0.0 <= ms <= 1.0):
+            raise RequestError(f"min_success {ms} must be in [0, 1] (0 = the default 0.95)")
+        if not req.auto_guidance and ms != 0.0:
+            raise RequestError("min_success is the auto_guidance bound: set auto_guidance, or leave it 0")
         return g, seed, steps, dur
 
     def _path(self, spec: str, role: str) -> Path:
@@ -262,20 +274,61 @@ class GeneratorService:
         latent = content.latent[None] if content.latent is not None and T == T_avail else None
         emb = style.embedding if style.embedding is not None else b.style_embedding(style.features)
         sampler = self.config.sampler
-        feats, joints = b.stylize(x, emb[None], g, seed, sampler, steps, content_latent=latent)
-        feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
+
+        def gen(lam: float) -> tuple[np.ndarray, np.ndarray]:
+            feats, joints = b.stylize(x, emb[None], lam, seed, sampler, steps, content_latent=latent)
+            feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
+            if req.style_parts:
+                # part-wise style: the content's features outside the styled part (human_motion.parts)
+                raw_content = b.stats.denormalize(content.features[:T].cpu().numpy().astype(np.float64))
+                feats = compose(raw_content, feats.astype(np.float64), req.style_parts)
+                joints = F.joints_from_features(feats)
+            if not (np.isfinite(feats).all() and np.isfinite(joints).all()):
+                raise RequestError("generation produced non-finite values (checkpoint broken?)")
+            return feats, joints
+
+        predicted, trials = float("nan"), []
+        if req.auto_guidance:
+            g, predicted, trials, (feats, joints) = self._auto(gen, g, req, content.label)
+            notes.append(f"auto lambda: {g:g} chosen (predicted success {100 * predicted:.0f} %)")
+        else:
+            feats, joints = gen(g)
         if req.style_parts:
-            # part-wise style: the content's features outside the styled part (human_motion.parts)
-            raw_content = b.stats.denormalize(content.features[:T].cpu().numpy().astype(np.float64))
-            feats = compose(raw_content, feats.astype(np.float64), req.style_parts)
-            joints = F.joints_from_features(feats)
             notes.append(f"style on the {req.style_parts} body only")
-        if not (np.isfinite(feats).all() and np.isfinite(joints).all()):
-            raise RequestError("generation produced non-finite values (checkpoint broken?)")
         how = (f"from the content noised to {sampler.start:g}, guidance weight {sampler.weight(g):g}"
                if sampler.start > 0 else f"guidance weight {sampler.weight(g):g}")
         msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g} ({how}), seed {seed}"
         if notes:
             msg += "; " + "; ".join(notes)
         return Result(True, msg, B.generator_to_rep103(joints).astype(np.float32), feats.astype(np.float32), FPS,
-                      time.perf_counter() - t0, content.label, style.label, g, seed)
+                      time.perf_counter() - t0, content.label, style.label, g, seed, predicted, trials)
+
+    def _auto(self, gen, lam_max: float, req: Request, name: str):
+        """(chosen lambda, its predicted success, the candidates' verdicts, its (features, joints))."""
+        from retarget_node.core import RetargetError, retarget
+
+        from .intensity import ExecutabilityPredictor, IntensityConfig, choose_intensity
+
+        if getattr(self, "_predictor", None) is None:
+            policy = self.config.tracker_policy
+            self._predictor = ExecutabilityPredictor(policy if policy and Path(policy).is_file() else None,
+                                                     self.config.predictor_rollouts)
+        made: dict[float, tuple] = {}
+
+        def make_reference(lam: float):
+            made[lam] = gen(lam)
+            try:
+                ref = retarget(B.generator_to_rep103(made[lam][1].astype(np.float64)), FPS,
+                               reference_id=f"auto-{name}-{lam:g}")
+            except RetargetError as e:
+                return None, f"the retargeter refused it ({e})"
+            if ref.feasibility is not None and not ref.feasibility.feasible:
+                return None, "infeasible for the G1 (" + "; ".join(ref.feasibility.reasons) + ")"
+            return ref, ""
+
+        cfg = IntensityConfig(min_success=float(req.min_success) or 0.95, rollouts=self.config.predictor_rollouts)
+        choice = choose_intensity(make_reference, self._predictor, lam_max, cfg)
+        if choice.lam is None:
+            raise RequestError("auto lambda: no intensity up to " + f"{lam_max:g} is executable: "
+                               + "; ".join(choice.report()))
+        return choice.lam, choice.predicted, choice.report(), made[choice.lam]

@@ -1,0 +1,64 @@
+"""The deployed controller tracking a reference against the simulator core, without ROS: one implementation of an
+offline rollout for the tracker's evaluation (training.tracker.evaluate) and for the generator's executability
+check (style_gen_node.intensity).
+
+A rollout starts like a deployed trial (the tracker asks /g1/reset for the reference's first frame, placed on the
+ground: ``G1Reference.frame_pose``), draws the bridge's domain randomisation from its seed and gives the robot a
+horizontal velocity push every 1-3 s; success = the reference ran to its end with no fall, no divergence and no
+safety stop.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from g1_robot import CONTROL_PERIOD_S
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    push_interval_s: tuple[float, float] = (1.0, 3.0)
+    push_velocity: float = 0.3      # m/s, horizontal velocity push (evaluation: milder than training)
+    randomize: bool = True
+
+
+def reset_like_the_bridge(sim, ref, frame: int) -> None:
+    """The reset the deployed path does (MODE_REFERENCE_FRAME, placed on the ground), root velocities included, so
+    offline and deployed trials start from the same state (tests/tracker/test_tracker_ros.py checks they run alike)."""
+    pose = ref.frame_pose(frame)
+    sim.reset(pose.root_pos, pose.root_quat_wxyz, pose.joint_pos, joint_vel=pose.joint_vel,
+              root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, place_on_ground=True)
+
+
+def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) -> dict:
+    """One seeded rollout of controller ``ctl`` on ``ref`` in ``sim`` (a ``g1_sim_bridge.sim.G1Sim``)."""
+    rng = np.random.default_rng(seed)
+    if cfg.randomize:
+        sim.randomize(seed)
+    else:
+        sim.clear_randomization()
+    reset_like_the_bridge(sim, ref, 0)
+    ctl.start(ref, sim.sim_time)
+    next_push = rng.uniform(*cfg.push_interval_s)
+    steps = int(np.ceil(ref.duration / CONTROL_PERIOD_S)) + 2
+    res = None
+    ticks = 0
+    for _ in range(steps):
+        st = sim.state()
+        res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status))
+        if res.done:
+            break
+        if res.command is not None:
+            sim.set_targets(res.command.positions, kp=res.command.kp, kd=res.command.kd)
+            ticks += 1
+        if sim.sim_time >= next_push and cfg.push_velocity > 0:
+            a = rng.uniform(0, 2 * np.pi)
+            sim.push_velocity([cfg.push_velocity * rng.uniform(0.5, 1.0) * np.cos(a),
+                               cfg.push_velocity * rng.uniform(0.5, 1.0) * np.sin(a), 0.0])
+            next_push = sim.sim_time + rng.uniform(*cfg.push_interval_s)
+        sim.advance(CONTROL_PERIOD_S)
+    assert res is not None
+    return {"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
+            "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
+            "progress": res.progress, "ticks": ticks}
