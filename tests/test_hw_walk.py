@@ -84,3 +84,37 @@ def decode_with_stock_mcap(bag_dir) -> dict[str, int]:
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
     assert sum(counts.values()) == summary.statistics.message_count
     return counts
+
+
+def test_a_shove_on_the_hardware_path_ends_the_trial_with_a_safety_stop(tmp_path):
+    """Lockstep through g1_hw_bridge: a hard push mid-walk tilts the robot past 0.8 rad, the bridge damps the
+    motors and says SAFETY_STOP at once, and the tracker ends the trial on it (not on a stale-state timeout)."""
+    import threading
+    import time
+
+    from geometry_msgs.msg import Vector3
+    from style_msgs.msg import TrackingStatus
+    from style_msgs.srv import Perturb
+
+    from styleg1_bringup.demo import MainJob
+    from styleg1_ros.interfaces import TOPICS
+
+    with MainJob(tmp_path / "run", robot="unitree-sim") as job:
+        job.start()
+        frames = []
+        job.client.node.create_subscription(TrackingStatus, "/tracker/status", lambda m: frames.append(m.frame),
+                                            TOPICS["/tracker/status"].qos())
+        out = {}
+        t = threading.Thread(target=lambda: out.update(o=job.trial("walk", "proud", 0.5, 0, duration_s=6.0)))
+        t.start()
+        assert job.client.wait_until(lambda: frames and max(frames) >= 20, 120), "the trial did not start"
+        r = job.client.call(Perturb, "/g1/perturb", Perturb.Request(body="pelvis", force=Vector3(x=900.0),
+                                                                     duration_s=0.3), timeout=30)
+        assert r.success, r.message
+        t0 = time.monotonic()
+        t.join(120)
+        o = out["o"]
+    assert not o.success and o.reason == "safety stop", o.reason
+    stats = json.loads((tmp_path / "run" / "hw_bridge_stats.json").read_text())
+    assert stats["phase"] == "DAMPING" and any("tilt" in f for f in stats["faults"]), stats["faults"]
+    print(f"\nshove: trial ended '{o.reason}' {time.monotonic() - t0:.1f} s after the push; bridge faults {stats['faults']}")

@@ -185,12 +185,15 @@ class HwBridgeNode(Node):
             self.lowstates += 1
             self.view, self.mode_machine = v, v.mode_machine
             self._apply_placed()
+            before = self.safety.phase
             self.safety.on_state(self._now(), v.q, v.dq, v.tau_est, v.quat_wxyz)
+            stopped = before == Phase.POLICY and self.safety.phase == Phase.DAMPING
             # the first state of each control period of the robot's clock goes out on /g1/state (in realtime
             # ticks need not land on multiples of the period)
             period_index = v.tick // self.state_every_ms
             boundary = new and period_index != self._period_index
-            if boundary:
+            if boundary or (stopped and self.lockstep):
+                # (a fault mid-period in lockstep: the controller waiting for the next period hears SAFETY_STOP now)
                 self._period_index = period_index
                 self.publish_state()
             elif self.lockstep and not new and self.waiting_tick == v.tick:
