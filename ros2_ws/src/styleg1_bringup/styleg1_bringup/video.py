@@ -143,6 +143,7 @@ def render_trial_video(job: VideoJob, out: Path, fps_state: float, workers: int 
     workers = max(1, min(workers, len(idx) // 10 or 1))
     parts = [idx[i * len(idx) // workers:(i + 1) * len(idx) // workers] for i in range(workers)]
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
+        tmp = str(Path(tmp).resolve())  # absolute: ffmpeg's concat list resolves relative names against itself
         segs = [str(Path(tmp) / f"part{i}.mp4") for i in range(workers)]
         jobs = [VideoJob(**{**job.__dict__, "frames": p}) for p in parts]
         if workers == 1:
