@@ -217,11 +217,13 @@ def test_nan_and_out_of_limit_targets_are_never_sent(hw):
         t = time.monotonic()
         pub.publish(JointTargets(joint_names=list(JOINT_NAMES), positions=bad.tolist()))
         assert client.wait_until(lambda: robot.phase() == "DAMPING", 5), robot.phase()
+        # the diagnostics and the lowcmd stream are two topics: the first damping command may arrive just after
+        assert client.wait_until(lambda: is_damping(robot.commands_since(t)[-1]), 2)
         after = robot.commands_since(t)
         assert after and all(np.isfinite(c.q).all() for c in after)
         assert all(((c.q >= table.lower - 1e-6) & (c.q <= table.upper + 1e-6)).all() for c in after)
         assert not any(np.isclose(c.q[0], bad_value) for c in after)
-        assert is_damping(after[-1]) and "policy target" in robot.latest("last_fault")
+        assert "policy target" in robot.latest("last_fault")
         assert request(client, DAMPING).success  # (already there: always accepted)
 
 

@@ -119,7 +119,7 @@ def test_stale_state_triggers_a_damped_hold_within_three_periods(graph):
     # invariants, not wall-clock windows: the hold comes only once the state has been silent for more than
     # --stale-periods x --control-period (3 x 20 ms), and the silence it reports cannot exceed the time from
     # the last state the client saw answered to the moment the client saw the hold (+ 5 ms for DDS ordering)
-    assert silent_ms > 3 * 20.0
+    assert silent_ms > 3 * 20.0 - 0.5  # (the message gives whole milliseconds: 60.3 ms reads "60")
     assert silent_ms <= 1e3 * (holds[0][0] - t_last) + 5.0, (silent_ms, 1e3 * (holds[0][0] - t_last))
     log = graph.nodes["tracker_node"]
     assert any("holding with damping" in line for line in log.lines)
