@@ -47,8 +47,7 @@ def test_the_service_chooses_an_executable_intensity():
     from style_gen_node.service import GeneratorService, Request
 
     s = GeneratorService.from_model_dir()
-    if s.not_trained:
-        pytest.skip(s.not_trained)
+    assert not s.not_trained, s.not_trained  # the repository ships the checkpoints
     r = s.handle(Request("walk", "proud", 1.0, 0, 0, 3.0, "", True, 0.9))
     assert r.success, r.message
     assert 0.0 <= r.guidance_scale <= 1.0 and r.predicted_success >= 0.9 and r.intensity_trials

@@ -26,9 +26,8 @@ import numpy as np
 def main(argv=None) -> int:
     import torch
 
-    from human_motion import bvh as B
     from human_motion import eval_nets as E
-    from retarget_node.core import RetargetError, retarget
+    from retarget_node.core import retarget_generated_why
     from style_gen_node.intensity import ExecutabilityPredictor, IntensityConfig, choose_intensity
     from style_gen_node.pipeline import PRODUCT_SAMPLER, GeneratorBundle
     from training.tracker.evaluate import evaluate
@@ -67,13 +66,7 @@ def main(argv=None) -> int:
         return f[0].numpy(), j[0].numpy()
 
     def to_reference(j, name):
-        try:
-            ref = retarget(B.generator_to_rep103(j.astype(np.float64)), 20.0, reference_id=name)
-        except RetargetError as e:
-            return None, str(e)
-        if ref.feasibility is not None and not ref.feasibility.feasible:
-            return None, "; ".join(ref.feasibility.reasons)
-        return ref, ""
+        return retarget_generated_why(j, name, 20.0)
 
     configs = [f"fixed {lam:g}" for lam in a.fixed] + ["auto"]
     per = {c: {"feats": [], "refs": [], "lam": [], "predicted": []} for c in configs}

@@ -100,13 +100,18 @@ def retarget(joints: np.ndarray, fps: float, cfg: RetargetConfig = RetargetConfi
 
 
 
-def retarget_generated(joints: np.ndarray, name: str, fps: float = 20.0) -> G1Reference | None:
-    """Generated joints (T, 22, 3, generator frame, 20 fps) -> a feasible G1 reference, or None when the
-    retargeter or its feasibility check rejects the motion (generator evaluation, stylized tracker refs)."""
+def retarget_generated_why(joints: np.ndarray, name: str, fps: float = 20.0) -> tuple[G1Reference | None, str]:
+    """Generated joints (T, 22, 3, generator frame, 20 fps) -> (a feasible G1 reference, "") or (None, why the
+    retargeter or its feasibility check refused the motion)."""
     try:
         ref = retarget(_bvh.generator_to_rep103(np.asarray(joints, dtype=np.float64)), fps, reference_id=name)
-    except RetargetError:
-        return None
+    except RetargetError as e:
+        return None, f"the retargeter refused it ({e})"
     if ref.feasibility is not None and not ref.feasibility.feasible:
-        return None
-    return ref
+        return None, "infeasible for the G1 (" + "; ".join(ref.feasibility.reasons) + ")"
+    return ref, ""
+
+
+def retarget_generated(joints: np.ndarray, name: str, fps: float = 20.0) -> G1Reference | None:
+    """``retarget_generated_why`` without the reason (generator evaluation, stylized tracker refs)."""
+    return retarget_generated_why(joints, name, fps)[0]

@@ -305,7 +305,7 @@ class GeneratorService:
 
     def _auto(self, gen, lam_max: float, req: Request, name: str):
         """(chosen lambda, its predicted success, the candidates' verdicts, its (features, joints))."""
-        from retarget_node.core import RetargetError, retarget
+        from retarget_node.core import retarget_generated_why
 
         from .intensity import ExecutabilityPredictor, IntensityConfig, choose_intensity
 
@@ -317,14 +317,7 @@ class GeneratorService:
 
         def make_reference(lam: float):
             made[lam] = gen(lam)
-            try:
-                ref = retarget(B.generator_to_rep103(made[lam][1].astype(np.float64)), FPS,
-                               reference_id=f"auto-{name}-{lam:g}")
-            except RetargetError as e:
-                return None, f"the retargeter refused it ({e})"
-            if ref.feasibility is not None and not ref.feasibility.feasible:
-                return None, "infeasible for the G1 (" + "; ".join(ref.feasibility.reasons) + ")"
-            return ref, ""
+            return retarget_generated_why(made[lam][1], f"auto-{name}-{lam:g}", FPS)
 
         cfg = IntensityConfig(min_success=float(req.min_success) or 0.95, rollouts=self.config.predictor_rollouts)
         choice = choose_intensity(make_reference, self._predictor, lam_max, cfg)
