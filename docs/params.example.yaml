@@ -10,6 +10,7 @@ g1_sim_bridge:
     control_period: 0.02
     gain_set: stiff
     randomize_seed: -1
+    lockstep_speed: 0.0   # 1.0: lockstep at the robot's pace (watch it, or change its style live)
 tracker_node:
   ros__parameters:
     controller: auto
@@ -24,3 +25,4 @@ style_gen_node:
     max_steps: 1000
     queue_depth: 100
     threads: 1
+    change_timeout: 10.0

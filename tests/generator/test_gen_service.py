@@ -138,7 +138,8 @@ def test_exemplars_from_other_skeletons_and_a_user_joint_map(svc, tmp_path):
 
 
 def test_blended_styles(svc, shared_bvh):
-    """``proud*0.7 + exhausted*0.3``: weights normalised, the weight-1 blend is the style itself, bad blends refused."""
+    """``proud*0.7 + exhausted*0.3``: shares that sum to 1 (none given: equal), the weight-1 blend is the style itself,
+    bad blends refused."""
     import torch
 
     from style_gen_node.blend import blend_embeddings, parse_blend
@@ -159,8 +160,9 @@ def test_blended_styles(svc, shared_bvh):
     assert not torch.allclose(mixed.embedding, pure)
     r = svc.handle(Request("walk", f"{a}*0.5 + {b}*0.5", 1.0, 0, 5, 2.0))
     assert r.success and r.style == f"{a}*0.50 + {b}*0.50", r.message
-    for bad, text in ((f"{a}*-1 + {b}", ">= 0"), (f"{a}*x + {b}", "not a number"), (f"{a}*0 + {b}*0", "no positive"),
-                      (f"{a} + nosuchstyle", "unknown style id")):
+    for bad, text in ((f"{a}*-1 + {b}*2", ">= 0"), (f"{a}*x + {b}", "not a number"), (f"{a}*0 + {b}*0", "no positive"),
+                      (f"{a} + nosuchstyle", "unknown style id"), (f"{a}*0.7 + {b}*0.6", "sum to 1.3, not 1"),
+                      (f"{a}*0.7 + {b}", "every component a share or none")):
         r = svc.handle(Request("walk", bad, 1.0, 0, 5, 2.0))
         assert not r.success and text in r.message, (bad, r.message)
 

@@ -23,6 +23,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ResetSim.srv"
   "srv/Perturb.srv"
   "srv/SetPhase.srv"
+  "srv/ChangeStyle.srv"
+  "srv/UpdateReference.srv"
   "action/TrackReference.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
 )

@@ -127,6 +127,9 @@ class BridgeOptions:
     rt_priority: str = option("auto", RT_PRIORITY_HELP.format(thread="physics"), dynamic=True)
     cpus: list[int] = option([], "pin the bridge process to these CPUs (empty: no pinning)")
     stats_out: Path | None = option(None, "write loop timing / CPU figures (JSON) at exit")
+    lockstep_speed: float = option(0.0, "lockstep: advance the clock at most this many times faster than the wall "
+                                   "clock (0: as fast as the controller answers; 1: at the robot's pace, to watch it or "
+                                   "change its style live while it still walks)", lo=0.0, hi=1000.0)
 
 
 class G1BridgeNode(Node):
@@ -225,6 +228,7 @@ class G1BridgeNode(Node):
                     return
                 self.sim.advance(self.args.control_period)
                 self._log_events()
+                self._pace()
                 self.publish_all()
 
     def on_reset(self, req: ResetSim.Request, res: ResetSim.Response) -> ResetSim.Response:
@@ -289,6 +293,22 @@ class G1BridgeNode(Node):
             self.get_logger().fatal(f"physics loop crashed: {type(e).__name__}: {e}")
             self.crashed = True
             self._stop.set()
+
+    def _pace(self) -> None:
+        """Lockstep at ``lockstep_speed``: hold the next state back until the wall clock has caught up with it."""
+        speed = self.args.lockstep_speed
+        if speed <= 0.0:
+            return
+        now = time.perf_counter()
+        anchor = getattr(self, "_pace_anchor", None)
+        if anchor is None or self._commands_since_reset <= 1 or self.sim.sim_time < anchor[1]:
+            self._pace_anchor = (now, self.sim.sim_time)
+            return
+        wait = anchor[0] + (self.sim.sim_time - anchor[1]) / speed - now
+        if wait > 0.0:
+            time.sleep(wait)
+        elif wait < -0.5:
+            self._pace_anchor = (now, self.sim.sim_time)  # fell behind (a slow controller): do not race to catch up
 
     def _reanchor(self, now: float) -> None:
         """Tie the current sim step to the wall time ``now`` (start, reset, or after a long stall)."""

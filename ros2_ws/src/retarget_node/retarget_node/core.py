@@ -36,15 +36,21 @@ from .targets import build_targets, compute_scaling
 
 def derive(qs: np.ndarray, kin: G1Kinematics, fps: float) -> dict:
     """Velocities from the pose trajectory (central differences)."""
-    T = qs.shape[0]
+    return derive_poses(qs[:, :3], qs[:, 3:7], qs[:, kin.q_index], fps)
+
+
+def derive_poses(pos: np.ndarray, quat_xyzw: np.ndarray, joints: np.ndarray, fps: float) -> dict:
+    """Root positions (T, 3), orientations (T, 4, x y z w) and joint positions (T, 29) -> the reference's position
+    and velocity fields (central differences; the splice of a live change derives its new frames with it too)."""
+    T = joints.shape[0]
     dt = 1.0 / fps
-    joints = qs[:, kin.q_index]
-    quat = qs[:, 3:7].copy()
+    joints = np.asarray(joints, dtype=np.float64).copy()
+    quat = np.asarray(quat_xyzw, dtype=np.float64).copy()
     for t in range(1, T):  # sign continuity
         if np.dot(quat[t], quat[t - 1]) < 0:
             quat[t] = -quat[t]
     R = np.array([pin.Quaternion(np.asarray(x, dtype=np.float64)).toRotationMatrix() for x in quat])
-    pos = qs[:, :3]
+    pos = np.asarray(pos, dtype=np.float64)
     if T > 1:
         qd = np.gradient(joints, dt, axis=0)
         v_w = np.gradient(pos, dt, axis=0)
@@ -61,7 +67,6 @@ def derive(qs: np.ndarray, kin: G1Kinematics, fps: float) -> dict:
     yaw_rate = np.gradient(yaw, dt) if T > 1 else np.zeros(T)
     return {"joint_positions": joints, "joint_velocities": qd, "root_position": pos.copy(), "root_orientation": quat,
             "root_linear_velocity_b": v_b, "root_angular_velocity_b": w_b, "yaw_rate": yaw_rate}
-
 
 
 def retarget(joints: np.ndarray, fps: float, cfg: RetargetConfig = RetargetConfig(), kin: G1Kinematics | None = None,

@@ -87,7 +87,8 @@ def sampling_timesteps(schedule: NoiseSchedule, steps: int, t_start: int | None 
 @torch.no_grad()
 def ddim_sample(model: Denoiser, cond: Conditions, schedule: NoiseSchedule, steps: int = 50, guidance: float = 1.0,
                 seed: int | None = 0, noise: torch.Tensor | None = None, batched_cfg: bool | None = None,
-                x_start: torch.Tensor | None = None, t_start: int | None = None) -> torch.Tensor:
+                x_start: torch.Tensor | None = None, t_start: int | None = None,
+                keep: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """Sample clean latents ``(B, S, latent_dim)`` for the conditions ``cond`` (B rows).
 
     ``noise`` (B, S, latent_dim) overrides the seeded start noise. ``batched_cfg=True`` forces the
@@ -96,6 +97,11 @@ def ddim_sample(model: Denoiser, cond: Conditions, schedule: NoiseSchedule, step
     noise (SDEdit), so the steps that decide the motion's quality -- the high-noise ones, where the denoiser
     leans on the trajectory alone -- begin from real motion; each step's alpha_bar_prev is that of the next
     step actually taken (1 after the last), which for the plain schedule is the usual stride.
+
+    ``keep`` = (z_known (B, S, latent_dim), token mask (S,) bool): inpainting. After every step the masked tokens
+    are replaced by z_known noised to the next step's level with the run's own noise, so they end exactly at
+    z_known and the rest of the latent is denoised in agreement with them (how a live change regenerates the rest of
+    a motion while the frames the robot has committed to stay what they were).
     """
     B = cond.content.shape[0]
     cfg = model.cfg
@@ -110,6 +116,17 @@ def ddim_sample(model: Denoiser, cond: Conditions, schedule: NoiseSchedule, step
         x = ab0 ** 0.5 * x_start.to(noise.device, torch.float32) + (1.0 - ab0) ** 0.5 * noise
     else:
         x = noise
+    if keep is not None:
+        z_known, kmask = keep[0].to(noise.device, torch.float32), keep[1].to(noise.device).bool()
+        if z_known.shape != noise.shape or kmask.shape != noise.shape[1:2]:
+            raise ValueError(f"keep: latent {tuple(z_known.shape)} / mask {tuple(kmask.shape)} do not match the "
+                             f"sampled latent {tuple(noise.shape)}")
+        kmask = kmask[None, :, None]
+
+        def known_at(ab: float) -> torch.Tensor:
+            return ab ** 0.5 * z_known + (1.0 - ab) ** 0.5 * noise
+
+        x = torch.where(kmask, known_at(float(ac[ts[0]])), x)
     br = "both" if batched_cfg else branches_for(guidance)
     plan = model.plan(cond, torch.as_tensor(ts, dtype=torch.int64, device=x.device), br)
     for n, t in enumerate(ts):
@@ -120,4 +137,6 @@ def ddim_sample(model: Denoiser, cond: Conditions, schedule: NoiseSchedule, step
             eps = model.step(plan, n, x)
         ab_prev = float(ac[ts[n + 1]]) if n + 1 < len(ts) else 1.0
         x = ddim_step(x, eps, float(ac[t]), ab_prev)
+        if keep is not None:
+            x = torch.where(kmask, known_at(ab_prev), x)
     return x

@@ -172,8 +172,36 @@ class GeneratorBundle:
                 sampler: Sampler = PRODUCT_SAMPLER, steps: int | None = None,
                 content_latent: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """``generate`` at style intensity ``lam`` through ``sampler`` (what a request is served with)."""
-        return self.generate(content_norm, style_emb, sampler.weight(lam), seed, steps or sampler.steps,
-                             content_latent=content_latent, strength=sampler.start)
+        z = self.stylize_latent(content_norm, style_emb, lam, seed, sampler, steps, content_latent)
+        return self.decode(z, content_norm.shape[1])
+
+    @torch.no_grad()
+    def stylize_latent(self, content_norm: torch.Tensor, style_emb: torch.Tensor, lam: float = 1.0, seed: int = 0,
+                       sampler: Sampler = PRODUCT_SAMPLER, steps: int | None = None,
+                       content_latent: torch.Tensor | None = None,
+                       keep: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """The clean latent (B, S, dz) ``stylize`` decodes; ``keep`` inpaints (``diffusion.ddim_sample``)."""
+        return self.generate_latent(content_norm, style_emb, sampler.weight(lam), seed, steps or sampler.steps,
+                                    content_latent=content_latent, strength=sampler.start, keep=keep)
+
+    @torch.no_grad()
+    def decode(self, z: torch.Tensor, frames: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Latent (B, S, dz) -> (raw features (B, T, 263), joints (B, T, 22, 3), generator frame)."""
+        feats = self.stats.denormalize(self.vae.decode(z.to(self.device), frames))
+        return feats, F.recover_from_ric(feats)
+
+    def last_frame_of_tokens(self, frames: int) -> np.ndarray | None:
+        """(S,) the last frame each latent token writes, for a motion of ``frames`` frames, or None when the latent
+        is not aligned in time. The time-aligned VAE's token k holds frames patch*k .. patch*(k+1)-1; with
+        ``overlap`` its transposed conv (width 2 patch, padding patch/2) writes half a patch further. (Its
+        transformer layers still let every token touch every frame a little: inpainting keeps the tokens, the
+        splice in retarget_node keeps the frames.)"""
+        c = self.vae.cfg
+        if not getattr(c, "aligned", False):
+            return None
+        k = np.arange(c.latent_tokens)
+        extra = c.patch // 2 if getattr(c, "overlap", False) else 0
+        return np.minimum((k + 1) * c.patch + extra - 1, frames - 1)
 
     @torch.no_grad()
     def generate(self, content_norm: torch.Tensor, style_emb: torch.Tensor, guidance: float = 1.0, seed: int = 0,
@@ -185,6 +213,15 @@ class GeneratorBundle:
         the sampler from the content clip's own latent (root included) noised to ``strength`` of the schedule
         instead of from pure noise (0: pure noise).
         """
+        z = self.generate_latent(content_norm, style_emb, guidance, seed, steps, content_latent, noise, strength)
+        return self.decode(z, content_norm.shape[1])
+
+    @torch.no_grad()
+    def generate_latent(self, content_norm: torch.Tensor, style_emb: torch.Tensor, guidance: float = 1.0,
+                        seed: int = 0, steps: int = 50, content_latent: torch.Tensor | None = None,
+                        noise: torch.Tensor | None = None, strength: float = 0.0,
+                        keep: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """The clean latent ``generate`` decodes."""
         x = content_norm.to(self.device)
         B, T, _ = x.shape
         if content_latent is None:
@@ -200,10 +237,8 @@ class GeneratorBundle:
                 raise ValueError(f"strength must be in [0, 1), got {strength}")
             x_start = self.vae.encode_mean(x)
             t_start = int(round(strength * (self.schedule.num_train_timesteps - 1)))
-        z = ddim_sample(self.denoiser, cond, self.schedule, steps, guidance, noise=noise, x_start=x_start,
-                        t_start=t_start)
-        feats = self.stats.denormalize(self.vae.decode(z, T))
-        return feats, F.recover_from_ric(feats)
+        return ddim_sample(self.denoiser, cond, self.schedule, steps, guidance, noise=noise, x_start=x_start,
+                           t_start=t_start, keep=keep)
 
 
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:

@@ -14,6 +14,8 @@ import os
 import threading
 import time
 import traceback
+import uuid
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,6 +66,38 @@ class Request:
 
 
 @dataclass
+class ChangeRequest:
+    """Regenerate a served motion from ``from_frame`` on at another intensity (and optionally another style)."""
+
+    motion_id: str
+    from_frame: int              # first frame (generator frame rate) that may change
+    guidance_scale: float
+    style: str = ""              # "" = the motion's own style
+
+
+@dataclass
+class Generation:
+    """What a served motion was generated from, kept so that a live change can regenerate the rest of it from the
+    same content, seed and sampler, with the latent tokens of the frames already executed held fixed."""
+
+    motion_id: str
+    content_label: str
+    x: torch.Tensor                  # (1, T, 263) normalised content
+    content_latent: torch.Tensor | None
+    style_label: str
+    embedding: torch.Tensor          # (E,)
+    guidance: float
+    seed: int
+    steps: int
+    style_parts: str
+    z: torch.Tensor                  # (1, S, dz) the sampled latent
+
+    @property
+    def frames(self) -> int:
+        return int(self.x.shape[1])
+
+
+@dataclass
 class Result:
     success: bool
     message: str
@@ -77,6 +111,7 @@ class Result:
     seed: int = -1
     predicted_success: float = float("nan")     # auto lambda: of the chosen motion
     intensity_trials: list[str] = field(default_factory=list)  # auto lambda: every candidate and its verdict
+    motion_id: str = ""          # the id a live change names the motion by (ChangeRequest.motion_id)
 
     @property
     def num_frames(self) -> int:
@@ -108,12 +143,15 @@ def looks_like_path(spec: str) -> bool:
 
 
 class GeneratorService:
+    KEEP_GENERATIONS = 32  # served motions a live change can still name (each ~0.2 MB)
+
     def __init__(self, bundle: GeneratorBundle | None, config: ServiceConfig | None = None,
                  load_error: str | None = None) -> None:
         self.bundle = bundle
         self.config = config or ServiceConfig()
         self.roots = [Path(r).expanduser().resolve() for r in self.config.allowed_roots]
         self.lock = threading.Lock()  # one generation at a time; callers queue on it
+        self.generations: OrderedDict[str, Generation] = OrderedDict()  # the last KEEP_GENERATIONS served
         if bundle is None:
             self.not_trained = f"generator not trained: {load_error or 'no checkpoints'}; run: {TRAIN_COMMANDS}"
         elif not bundle.trained:
@@ -275,24 +313,16 @@ class GeneratorService:
         emb = style.embedding if style.embedding is not None else b.style_embedding(style.features)
         sampler = self.config.sampler
 
-        def gen(lam: float) -> tuple[np.ndarray, np.ndarray]:
-            feats, joints = b.stylize(x, emb[None], lam, seed, sampler, steps, content_latent=latent)
-            feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
-            if req.style_parts:
-                # part-wise style: the content's features outside the styled part (human_motion.parts)
-                raw_content = b.stats.denormalize(content.features[:T].cpu().numpy().astype(np.float64))
-                feats = compose(raw_content, feats.astype(np.float64), req.style_parts)
-                joints = F.joints_from_features(feats)
-            if not (np.isfinite(feats).all() and np.isfinite(joints).all()):
-                raise RequestError("generation produced non-finite values (checkpoint broken?)")
-            return feats, joints
+        def gen(lam: float) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
+            z = b.stylize_latent(x, emb[None], lam, seed, sampler, steps, content_latent=latent)
+            return (*self._finish_motion(z, x, req.style_parts), z)
 
         predicted, trials = float("nan"), []
         if req.auto_guidance:
-            g, predicted, trials, (feats, joints) = self._auto(gen, g, req, content.label)
+            g, predicted, trials, (feats, joints, z) = self._auto(gen, g, req, content.label)
             notes.append(f"auto lambda: {g:g} chosen (predicted success {100 * predicted:.0f} %)")
         else:
-            feats, joints = gen(g)
+            feats, joints, z = gen(g)
         if req.style_parts:
             notes.append(f"style on the {req.style_parts} body only")
         how = (f"from the content noised to {sampler.start:g}, guidance weight {sampler.weight(g):g}"
@@ -300,8 +330,84 @@ class GeneratorService:
         msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g} ({how}), seed {seed}"
         if notes:
             msg += "; " + "; ".join(notes)
+        motion_id = self._remember(Generation("", content.label, x, latent, style.label, emb, g, seed, steps,
+                                              req.style_parts, z))
         return Result(True, msg, B.generator_to_rep103(joints).astype(np.float32), feats.astype(np.float32), FPS,
-                      time.perf_counter() - t0, content.label, style.label, g, seed, predicted, trials)
+                      time.perf_counter() - t0, content.label, style.label, g, seed, predicted, trials, motion_id)
+
+    def _finish_motion(self, z: torch.Tensor, x: torch.Tensor, style_parts: str) -> tuple[np.ndarray, np.ndarray]:
+        """A sampled latent -> (raw features (T, 263), joints (T, 22, 3), generator frame), part-wise style applied."""
+        b = self.bundle
+        feats, joints = b.decode(z, x.shape[1])
+        feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
+        if style_parts:
+            # part-wise style: the content's features outside the styled part (human_motion.parts)
+            raw_content = b.stats.denormalize(x[0].cpu().numpy().astype(np.float64))
+            feats = compose(raw_content, feats.astype(np.float64), style_parts)
+            joints = F.joints_from_features(feats)
+        if not (np.isfinite(feats).all() and np.isfinite(joints).all()):
+            raise RequestError("generation produced non-finite values (checkpoint broken?)")
+        return feats, joints
+
+    def _remember(self, g: Generation) -> str:
+        g.motion_id = f"gen-{uuid.uuid4().hex[:12]}"
+        self.generations[g.motion_id] = g
+        while len(self.generations) > self.KEEP_GENERATIONS:
+            self.generations.popitem(last=False)
+        return g.motion_id
+
+    # ------------------------------------------------------------------ live change
+    def change(self, req: ChangeRequest) -> Result:
+        """Regenerate motion ``req.motion_id`` from ``req.from_frame`` on at intensity ``req.guidance_scale`` (and
+        style ``req.style`` if given): same content, seed and sampler, the latent tokens that write only frames before
+        ``from_frame`` held fixed (inpainting), so the new motion agrees with what has been executed. Never raises."""
+        t0 = time.perf_counter()
+        try:
+            g = float(req.guidance_scale)
+            c = self.config
+            if not math.isfinite(g) or not 0.0 <= g <= c.max_guidance:
+                raise RequestError(f"guidance_scale {g} must be a finite number in [0, {c.max_guidance:g}]")
+            if self.not_trained:
+                raise RequestError(self.not_trained)
+            with self.lock:
+                old = self.generations.get(str(req.motion_id))
+                if old is None:
+                    raise RequestError(f"motion {req.motion_id!r} was not generated by this node (it keeps the last "
+                                       f"{self.KEEP_GENERATIONS} it served)")
+                T = old.frames
+                k = int(req.from_frame)
+                if not 1 <= k <= T - 2:
+                    raise RequestError(f"from_frame {k} leaves nothing to change: the motion has {T} frames "
+                                       f"({T / FPS:.2f} s)")
+                style_label, emb = old.style_label, old.embedding
+                if str(req.style).strip():
+                    st = self.resolve_style(str(req.style))
+                    b = self.bundle
+                    emb = st.embedding if st.embedding is not None else b.style_embedding(st.features)
+                    style_label = st.label
+                last = self.bundle.last_frame_of_tokens(T)
+                keep = None
+                kept = 0
+                if last is not None:
+                    mask = torch.as_tensor(last < k)
+                    kept = int(mask.sum())
+                    keep = (old.z, mask) if kept else None
+                z = self.bundle.stylize_latent(old.x, emb[None], g, old.seed, c.sampler, old.steps,
+                                               content_latent=old.content_latent, keep=keep)
+                feats, joints = self._finish_motion(z, old.x, old.style_parts)
+                motion_id = self._remember(Generation("", old.content_label, old.x, old.content_latent, style_label,
+                                                      emb, g, old.seed, old.steps, old.style_parts, z))
+            msg = (f"regenerated {old.motion_id} from frame {k} ({k / FPS:.2f} s) of {T} at guidance {g:g}"
+                   f"{'' if style_label == old.style_label else f', style {style_label}'}; "
+                   + (f"{kept} latent tokens before it kept" if last is not None else
+                      "latent not aligned in time: nothing kept, the splice alone joins the motions"))
+            return Result(True, msg, B.generator_to_rep103(joints).astype(np.float32), feats.astype(np.float32), FPS,
+                          time.perf_counter() - t0, old.content_label, style_label, g, old.seed, motion_id=motion_id)
+        except RequestError as e:
+            return Result(False, str(e), generation_time_s=time.perf_counter() - t0)
+        except Exception as e:  # noqa: BLE001 - the service must keep serving
+            return Result(False, f"internal error: {type(e).__name__}: {e} ({traceback.format_exc(limit=2)})",
+                          generation_time_s=time.perf_counter() - t0)
 
     def _auto(self, gen, lam_max: float, req: Request, name: str):
         """(chosen lambda, its predicted success, the candidates' verdicts, its (features, joints))."""
@@ -316,7 +422,7 @@ class GeneratorService:
         made: dict[float, tuple] = {}
 
         def make_reference(lam: float):
-            made[lam] = gen(lam)
+            made[lam] = gen(lam)  # (features, joints, latent)
             return retarget_generated_why(made[lam][1], f"auto-{name}-{lam:g}", FPS)
 
         cfg = IntensityConfig(min_success=float(req.min_success) or 0.95, rollouts=self.config.predictor_rollouts)

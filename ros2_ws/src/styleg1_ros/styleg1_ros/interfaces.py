@@ -89,7 +89,9 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
 
 SERVICES = {
     "/style_gen/generate": "style_msgs/srv/GenerateMotion",
+    "/style_gen/change": "style_msgs/srv/ChangeStyle",            # a live change of the running motion's style
     "/retarget/retarget": "style_msgs/srv/RetargetMotion",
+    "/tracker/update_reference": "style_msgs/srv/UpdateReference",
     "/g1/reset": "style_msgs/srv/ResetSim",
     "/g1/perturb": "style_msgs/srv/Perturb",
     "/g1/hw/phase": "style_msgs/srv/SetPhase",      # g1_hw_bridge: the safety state machine

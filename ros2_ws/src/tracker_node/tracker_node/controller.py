@@ -17,7 +17,12 @@ from g1_robot import NUM_JOINTS, robot_table
 from g1_robot.reference import G1Reference
 from tracker_node.policy import (PolicyConfig, ProprioHistory, TrackerPolicy, action_to_target, assemble, load_policy,
                                  proprio_frame)
-from tracker_node.reference import ReferenceBank
+from tracker_node.reference import PREVIEW_HORIZON_S, ReferenceBank
+
+# the reference fields the control law reads (preview, tracking error, targets): a splice may not change them in
+# the frames already committed
+TRACKED_FIELDS = ("root_position", "root_orientation", "joint_positions", "joint_velocities", "root_linear_velocity_b",
+                  "root_angular_velocity_b")
 
 
 
@@ -117,7 +122,40 @@ class TrackingController:
         self.errors: list[float] = []
         self.last_q: np.ndarray | None = None
         self.last_target: np.ndarray | None = None
+        self.tr = start_frame / ref.fps  # reference time of the last step (before the first: the start)
         self.mode = Mode.TRACKING
+
+    def committed_frame(self) -> int:
+        """The last reference frame the controller has used or will use before its next step: the 1 s preview of
+        the last step, one control period on, and the frame above it that interpolation reads."""
+        ref = self.ref
+        return int(np.floor((max(self.tr, 0.0) + PREVIEW_HORIZON_S + self.cfg.control_dt) * ref.fps)) + 1
+
+    def splice_in(self, new: G1Reference, at: int) -> int:
+        """Replace the running reference with ``new`` from frame ``at`` on, without a restart (same clock, history
+        and tracking error): a live style change. ``new`` must equal the running reference in every tracked field
+        before ``at``, and ``at`` must lie past :meth:`committed_frame`; ValueError says which is not so. Returns the
+        committed frame."""
+        if self.bank is None or self.mode != Mode.TRACKING:
+            raise ValueError("no reference is being tracked")
+        old = self.ref
+        if abs(new.fps - old.fps) > 1e-9:
+            raise ValueError(f"frame rate {new.fps:g} Hz differs from the running reference's {old.fps:g} Hz")
+        committed = self.committed_frame()
+        if at <= committed:
+            raise ValueError(f"too late: splice frame {at} is already committed (the robot is at frame "
+                             f"{int(round(max(self.tr, 0.0) * old.fps))}, its preview reaches frame {committed})")
+        if at >= new.num_frames - 1 or at > old.num_frames:
+            raise ValueError(f"splice frame {at} is past the references' ends ({old.num_frames} / {new.num_frames} "
+                             "frames)")
+        for k in TRACKED_FIELDS:
+            a, b = np.asarray(getattr(old, k))[:at], np.asarray(getattr(new, k))[:at]
+            if a.shape != b.shape or not np.allclose(a, b, rtol=0.0, atol=1e-9):
+                bad = int(np.argmax(np.abs(a - b).reshape(at, -1).max(axis=1) > 1e-9)) if a.shape == b.shape else 0
+                raise ValueError(f"the new reference differs from the running one before the splice ({k}, frame {bad})")
+        self.bank = ReferenceBank([new])
+        self.ref = new
+        return committed
 
     def hold(self) -> Command:
         """Damped hold at the last commanded pose: it was keeping the robot up, while the measured pose
@@ -131,6 +169,7 @@ class TrackingController:
         assert self.bank is not None, "start() first"
         ref, dt = self.ref, self.cfg.control_dt
         tr = t - self.t0
+        self.tr = tr
         # a state stamped before the start (tr < 0) must not give a negative index (unsigned message fields)
         frame = int(np.clip(round(tr * ref.fps), 0, ref.num_frames - 1))
         progress = float(np.clip(tr / ref.duration, 0.0, 1.0)) if ref.duration > 0 else 1.0

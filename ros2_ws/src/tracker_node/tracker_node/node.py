@@ -21,7 +21,7 @@ from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from style_msgs.action import TrackReference
 from style_msgs.msg import JointTargets, RobotReference, RobotState, TrackingStatus
-from style_msgs.srv import ResetSim
+from style_msgs.srv import ResetSim, UpdateReference
 
 from builtin_interfaces.msg import Time
 
@@ -50,6 +50,7 @@ class Trial:
         self.sim_t0 = None
         self.sim_t = None
         self.ignored_states = 0  # states from before the trial's reset, or older than the last one
+        self.splices: list[dict] = []  # live changes taken (UpdateReference)
         self.min_reset_count = 0  # the bridge's reset_count from the trial's reset on
 
 
@@ -132,6 +133,7 @@ class TrackerNode(Node):
         self.action = ActionServer(self, TrackReference, "/tracker/track", execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
                                    callback_group=self.cb)
+        self.create_service(UpdateReference, "/tracker/update_reference", self.on_update, callback_group=self.cb)
         self.control_node.create_timer(args.control_period, self.watchdog)
         self.get_logger().info(f"tracker up: controller '{self.controller.name}', stale after "
                                f"{args.stale_periods} x {args.control_period * 1e3:.0f} ms")
@@ -212,10 +214,43 @@ class TrackerNode(Node):
         self.gc_pauses.pauses.clear()
         self.trials.append({"reference": ref.reference_id, "success": trial.success, "reason": trial.reason,
                             "tracking_error": trial.error, "ticks": trial.frames_tracked,
-                            "ignored_states": trial.ignored_states, "latency": lat})
+                            "ignored_states": trial.ignored_states, "splices": trial.splices, "latency": lat})
         self.get_logger().info(f"trial ended: {trial.reason}, error {trial.error:.4f}, {trial.frames_tracked} ticks; "
                                f"latency {json.dumps(lat)}")
         return result
+
+    def on_update(self, req: UpdateReference.Request, res: UpdateReference.Response) -> UpdateReference.Response:
+        """Swap in a reference that continues the running one (a live style change); the trial goes on."""
+        try:
+            new = reference_from_msg(req.reference)
+        except ValueError as e:
+            res.success, res.message = False, f"bad reference: {e}"
+            self.get_logger().error(f"update refused: {res.message}")
+            return res
+        with self.lock:
+            trial = self.trial
+            if trial is None or trial.done.is_set():
+                res.success, res.message = False, "no trial is running: nothing to update"
+            elif not trial.started:
+                res.success, res.message = False, "the trial has not started yet: send the reference with the goal"
+            else:
+                try:
+                    res.committed_frame = self.controller.splice_in(new, int(req.splice_frame))
+                except ValueError as e:
+                    res.success, res.message = False, str(e)
+                else:
+                    old_id = trial.ref.reference_id
+                    trial.ref = new
+                    trial.splices.append({"from": old_id, "to": new.reference_id, "splice_frame": int(req.splice_frame),
+                                          "committed_frame": int(res.committed_frame), "sim_t": trial.sim_t})
+                    res.success = True
+                    res.message = (f"reference {new.reference_id} takes over from frame {req.splice_frame} "
+                                   f"(the robot is at frame {trial.frame}, committed through {res.committed_frame})")
+        if res.success:  # (one logging call site may not change severity between calls: rclpy refuses)
+            self.get_logger().info(f"update: {res.message}")
+        else:
+            self.get_logger().error(f"update refused: {res.message}")
+        return res
 
     @staticmethod
     def _feedback(trial: Trial) -> TrackReference.Feedback:
