@@ -56,11 +56,15 @@ def test_the_service_regenerates_the_rest_and_chains(service, served):
     assert c.success, c.message
     assert c.motion_id != served.motion_id and c.motion_id in service.generations
     assert c.num_frames == served.num_frames and c.guidance_scale == 1.0
-    before = np.abs(c.positions[:50] - served.positions[:50]).max()
-    after = np.abs(c.positions[70:] - served.positions[70:]).max()
-    assert before < 0.01 and after > 3 * before, (before, after)  # kept where executed, changed where not
+    # the served motion up to the change exactly, then a 10-frame cross-fade into the regenerated rest
+    assert np.array_equal(c.positions[:60], served.positions[:60])
+    assert np.abs(c.positions[75:] - served.positions[75:]).max() > 0.01
+    steps = np.linalg.norm(np.diff(c.positions, axis=0), axis=-1).max(axis=1)
+    own = np.linalg.norm(np.diff(served.positions, axis=0), axis=-1).max(axis=1)
+    assert steps[58:72].max() <= 1.25 * own.max()
     c2 = service.change(ChangeRequest(c.motion_id, 80, 0.0, style="tired"))  # the data's own style name
     assert c2.success and c2.style == "exhausted", c2.message
+    assert np.array_equal(c2.positions[:80], c.positions[:80])  # a change of a change keeps what the first served
 
 
 @pytest.mark.parametrize("kw, text", [
@@ -71,6 +75,7 @@ def test_the_service_regenerates_the_rest_and_chains(service, served):
     (dict(from_frame=10, guidance_scale=-1.0), "finite number in"),
     (dict(from_frame=10, guidance_scale=1.0, style="no-such-style"), "unknown style id"),
     (dict(from_frame=10, guidance_scale=1.0, style="proud*0.7 + sad*0.6"), "sum"),
+    (dict(from_frame=10, guidance_scale=1.0, blend_frames=-1), "blend_frames"),
 ])
 def test_bad_change_requests_are_refused_and_the_service_keeps_serving(service, served, kw, text):
     from style_gen_node.service import ChangeRequest, Request

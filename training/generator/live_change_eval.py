@@ -22,7 +22,8 @@ import numpy as np
 CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "walk-left", "walk-right")
 STYLES = ("proud", "elderly", "exhausted", "happy")
 CHANGES = ((0.5, 1.0), (1.0, 0.0))
-BLEND_FRAMES = 15   # style_gen_node.node: 0.5 s at 30 Hz
+BLEND_FRAMES = 15   # style_gen_node.node: 0.5 s at 30 Hz (the G1 reference's cross-fade)
+HUMAN_BLEND_FRAMES = 10  # and the motion's, 0.5 s at 20 Hz
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", type=Path, default=Path("runs/live_change_eval"))
     a = ap.parse_args(argv)
     a.work.mkdir(parents=True, exist_ok=True)
+    for f in a.work.glob("*.npz"):
+        f.unlink()  # references of an earlier run (same names, other splices)
     svc = GeneratorService.from_model_dir()
     if svc.not_trained:
         raise SystemExit(svc.not_trained)
@@ -54,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
                 dur = (old.num_frames - 1) / old.fps
                 for ts in np.arange(1.5, dur - 1.0, 1.5):
                     at = int(round(ts * old.fps))
-                    c = svc.change(ChangeRequest(r.motion_id, max(1, int(np.floor(at / old.fps * 20.0)) - 1), l1))
+                    c = svc.change(ChangeRequest(r.motion_id, max(1, int(np.floor(at / old.fps * 20.0)) - 1), l1,
+                                                 blend_frames=HUMAN_BLEND_FRAMES))
                     if not c.success:
                         raise SystemExit(c.message)
                     new = retarget(c.positions.astype(np.float64), 20.0, reference_id=f"{old.reference_id}-{l1:g}")
@@ -79,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"[live_change_eval] {content} {style} {l0:g}->{l1:g} at {at / old.fps:.1f} s: step ratio "
                           f"{rep.ratio:.2f}, feasible {sp.feasibility.feasible}", flush=True)
     names = sorted(files)
-    ev = evaluate(a.policy, [files[n] for n in names], a.rollouts, a.workers, seed=7000)
+    ev = evaluate(a.policy, [files[n] for n in names], a.rollouts, a.workers, seed=7000) if a.rollouts > 0 else \
+        {"results": [], "policy_sha": None}
     by_ref: dict[str, list[bool]] = {}
     for res in ev["results"]:
         by_ref.setdefault(res["reference"], []).append(bool(res["success"]))

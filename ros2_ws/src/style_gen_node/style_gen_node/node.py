@@ -209,7 +209,7 @@ class LiveChange:
             plan = plan_splice(int(st.frame), time.monotonic() - wall, REFERENCE_FPS, 20.0, self.rate.rate(),
                                self.expected_s, lead)
             r = self.gen.core.change(ChangeRequest(motion_id, plan.from_frame, float(req.guidance_scale),
-                                                   str(req.style)))
+                                                   str(req.style), blend_frames=int(round(blend / REFERENCE_FPS * 20.0))))
             if not r.success:
                 raise ValueError(r.message)
             motion = to_msg(r, self.gen.get_clock().now().to_msg())

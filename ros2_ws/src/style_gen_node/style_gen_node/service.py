@@ -73,6 +73,7 @@ class ChangeRequest:
     from_frame: int              # first frame (generator frame rate) that may change
     guidance_scale: float
     style: str = ""              # "" = the motion's own style
+    blend_frames: int = 10       # cross-fade from the running motion into the regenerated one (generator frames)
 
 
 @dataclass
@@ -91,6 +92,8 @@ class Generation:
     steps: int
     style_parts: str
     z: torch.Tensor                  # (1, S, dz) the sampled latent
+    features: np.ndarray | None = None   # (T, 263) raw, what was served
+    joints: np.ndarray | None = None     # (T, 22, 3) generator frame, what was served
 
     @property
     def frames(self) -> int:
@@ -136,6 +139,17 @@ class _Motion:
     label: str
     latent: torch.Tensor | None = None  # library content latent (full length)
     embedding: torch.Tensor | None = None  # library style embedding
+
+
+def crossfade(old: np.ndarray, new: np.ndarray, at: int, frames: int) -> np.ndarray:
+    """``old`` before ``at``, a smoothstep cross-fade over ``frames``, then ``new`` (same shapes)."""
+    w = np.ones(len(new))
+    w[:at] = 0.0
+    if frames > 0:
+        x = np.arange(1, frames + 1) / (frames + 1)
+        w[at:at + frames] = (x * x * (3.0 - 2.0 * x))[:max(0, len(new) - at)]
+    w = w.reshape(-1, *([1] * (np.ndim(new) - 1)))
+    return ((1.0 - w) * np.asarray(old, dtype=np.float64) + w * np.asarray(new, dtype=np.float64)).astype(np.float32)
 
 
 def looks_like_path(spec: str) -> bool:
@@ -331,7 +345,7 @@ class GeneratorService:
         if notes:
             msg += "; " + "; ".join(notes)
         motion_id = self._remember(Generation("", content.label, x, latent, style.label, emb, g, seed, steps,
-                                              req.style_parts, z))
+                                              req.style_parts, z, feats, joints))
         return Result(True, msg, B.generator_to_rep103(joints).astype(np.float32), feats.astype(np.float32), FPS,
                       time.perf_counter() - t0, content.label, style.label, g, seed, predicted, trials, motion_id)
 
@@ -360,7 +374,11 @@ class GeneratorService:
     def change(self, req: ChangeRequest) -> Result:
         """Regenerate motion ``req.motion_id`` from ``req.from_frame`` on at intensity ``req.guidance_scale`` (and
         style ``req.style`` if given): same content, seed and sampler, the latent tokens that write only frames before
-        ``from_frame`` held fixed (inpainting), so the new motion agrees with what has been executed. Never raises."""
+        ``from_frame`` held fixed (inpainting), so the new motion agrees with what has been executed. The result is the
+        served motion up to ``from_frame`` exactly, then a ``blend_frames`` smoothstep cross-fade of the joint
+        positions into the regenerated one: the retargeter then solves its IK (with self-collision avoidance) through
+        the transition, instead of a joint-space blend of two robot references passing an arm through a hip
+        (measured: 6 of 128 such G1 blends infeasible). Never raises."""
         t0 = time.perf_counter()
         try:
             g = float(req.guidance_scale)
@@ -379,6 +397,9 @@ class GeneratorService:
                 if not 1 <= k <= T - 2:
                     raise RequestError(f"from_frame {k} leaves nothing to change: the motion has {T} frames "
                                        f"({T / FPS:.2f} s)")
+                nb = int(req.blend_frames)
+                if not 0 <= nb <= T:
+                    raise RequestError(f"blend_frames {nb} must be in [0, {T}]")
                 style_label, emb = old.style_label, old.embedding
                 if str(req.style).strip():
                     st = self.resolve_style(str(req.style))
@@ -395,8 +416,9 @@ class GeneratorService:
                 z = self.bundle.stylize_latent(old.x, emb[None], g, old.seed, c.sampler, old.steps,
                                                content_latent=old.content_latent, keep=keep)
                 feats, joints = self._finish_motion(z, old.x, old.style_parts)
+                feats, joints = crossfade(old.features, feats, k, nb), crossfade(old.joints, joints, k, nb)
                 motion_id = self._remember(Generation("", old.content_label, old.x, old.content_latent, style_label,
-                                                      emb, g, old.seed, old.steps, old.style_parts, z))
+                                                      emb, g, old.seed, old.steps, old.style_parts, z, feats, joints))
             msg = (f"regenerated {old.motion_id} from frame {k} ({k / FPS:.2f} s) of {T} at guidance {g:g}"
                    f"{'' if style_label == old.style_label else f', style {style_label}'}; "
                    + (f"{kept} latent tokens before it kept" if last is not None else
