@@ -12,6 +12,10 @@ the checkpoints, so the node runs on a fresh clone without ``../shared``:
     its 60-frame windows), and the sources.
 The library records the uids of the VAE and style encoder it was built with; a library built with
 other models is ignored by the loader.
+
+``--model motion_puzzle`` builds the Motion Puzzle-style baseline's style library instead
+(``library_motion_puzzle.pt``: per style the mean of its body-part codes over the same training clips, recording
+the baseline checkpoint's uid); its contents are this library's.
 """
 
 from __future__ import annotations
@@ -68,8 +72,20 @@ def from_dataset(bundle: GeneratorBundle, index, split: str = "train") -> tuple[
     return contents, styles
 
 
+def build_baseline_styles(bundle, styles: Mapping[str, Sequence[tuple[np.ndarray, str]]], model_uid: str) -> dict:
+    """A baseline's style library: per style the mean of ``bundle.style_embedding`` over its clips (first
+    ``max_frames`` frames each; the codes are AdaIN statistics, so no normalisation)."""
+    lib: dict = {"kind": "baseline_style_library", "model_uid": model_uid, "styles": {}}
+    for sid, items in sorted(styles.items()):
+        embs = torch.stack([bundle.style_embedding(bundle.normalize(f[:bundle.max_frames])) for f, _ in items])
+        lib["styles"][sid] = {"embedding": embs.mean(0), "sources": [s for _, s in items]}
+    return lib
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="Build the style/content library of the trained generator.")
+    p.add_argument("--model", choices=["proposed", "motion_puzzle"], default="proposed",
+                   help="motion_puzzle: the Motion Puzzle-style baseline's style library (library_motion_puzzle.pt)")
     p.add_argument("--model-dir", type=Path, default=None)
     p.add_argument("--data", default=None, help="data root (default $STYLEG1_DATA or ../shared/data)")
     p.add_argument("--seed", type=int, default=0, help="split seed (must match training)")
@@ -82,6 +98,15 @@ def main(argv: list[str] | None = None) -> int:
     bundle = GeneratorBundle.load(d)
     index = D.MotionIndex.build(args.data, seed=args.seed)
     contents, styles = from_dataset(bundle, index)
+    if args.model == "motion_puzzle":
+        from .baselines import MotionPuzzleBundle
+
+        b = MotionPuzzleBundle.load(d)
+        lib = build_baseline_styles(b, styles, b.info["uid"])
+        out = d / "library_motion_puzzle.pt"
+        save_checkpoint(out, lib)
+        print(f"motion_puzzle style library: {len(lib['styles'])} styles -> {out} ({time.time() - t0:.1f} s)")
+        return 0
     lib = build_library(bundle, contents, styles, *uids(d))
     save_checkpoint(d / LIBRARY_FILE, lib)
     print(f"library: {len(lib['contents'])} contents {sorted(lib['contents'])}, {len(lib['styles'])} styles "

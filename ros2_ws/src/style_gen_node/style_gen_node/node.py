@@ -44,7 +44,7 @@ from styleg1_common.paths import data_root, repo_root
 from human_motion.skeleton import SMPL22_JOINT_NAMES
 from .live import ClockRate, plan_splice
 from .pipeline import PRODUCT_SAMPLER, Sampler
-from .service import ChangeRequest, GeneratorService, Request, Result, ServiceConfig
+from .service import MODELS, ChangeRequest, GeneratorService, Request, Result, ServiceConfig
 
 
 @dataclass
@@ -52,6 +52,9 @@ class GenOptions:
     """The node's ROS parameters (``--ros-args -p name:=value`` or ``--params-file``)."""
 
     model_dir: Path | None = option(None, "checkpoint folder (default: models/generator)")
+    model: str = option("proposed", "which generator serves: proposed (the denoiser file below), or a baseline of the "
+                        "paper's table 2 to compare live: mcm_ldm, motion_puzzle, motion_diffuse (labels only)",
+                        choices=MODELS)
     denoiser: str = option("denoiser.pt", "denoiser checkpoint file in model_dir (e.g. denoiser_mcm_ldm.pt)")
     allowed_root: list[str] = option([], "folders BVH paths may come from (default: shared data root and repo)")
     max_guidance: float = option(5.0, "largest guidance scale a request may ask for", lo=0.0, hi=50.0)
@@ -95,7 +98,7 @@ class StyleGenNode(Node):
         sampler = Sampler(steps=args.default_steps, start=args.sampler_start, guidance_gain=args.guidance_gain)
         cfg = ServiceConfig(allowed_roots=roots, max_guidance=args.max_guidance, max_steps=args.max_steps,
                             sampler=sampler)
-        self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser)
+        self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser, args.model)
         spec = TOPICS["/style_gen/motion"]
         self.pub = self.create_publisher(HumanMotion, spec.name, spec.qos())
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.queue_depth,

@@ -156,6 +156,41 @@ def looks_like_path(spec: str) -> bool:
     return spec.lower().endswith(".bvh") or "/" in spec or os.sep in spec or spec.startswith("~")
 
 
+MODELS = ("proposed", "mcm_ldm", "motion_puzzle", "motion_diffuse")
+
+
+def baseline_bundle(model: str, model_dir=None):
+    """A table-2 baseline with a library: the contents of the generator's ``library.pt`` (normalised features; the
+    baselines normalise with the same statistics) and styles of its own -- Motion Puzzle's mean body-part codes from
+    ``library_motion_puzzle.pt`` (``python -m style_gen_node.library --model motion_puzzle``), MotionDiffuse's
+    style labels (it is conditioned on labels, not on an exemplar)."""
+    from .baselines import MotionDiffuseBundle, MotionPuzzleBundle
+    from .pipeline import LIBRARY_FILE, default_model_dir
+
+    d = Path(model_dir) if model_dir is not None else default_model_dir()
+    b = (MotionPuzzleBundle if model == "motion_puzzle" else MotionDiffuseBundle).load(d)
+    lib = {"contents": {}, "styles": {}}
+    if (d / LIBRARY_FILE).is_file():
+        lib["contents"] = torch.load(d / LIBRARY_FILE, map_location="cpu", weights_only=True)["contents"]
+    if model == "motion_diffuse":
+        lib["styles"] = {s: {"embedding": None} for s in b.styles}
+        lib["contents"] = {k: v for k, v in lib["contents"].items() if k in b.contents}
+        note = f"{len(lib['contents'])} contents, {len(lib['styles'])} style labels"
+    else:
+        sp = d / f"library_{model}.pt"
+        own = torch.load(sp, map_location="cpu", weights_only=True) if sp.is_file() else None
+        if own is not None and own.get("model_uid") == b.info.get("uid"):
+            lib["styles"] = own["styles"]
+            note = f"{len(lib['contents'])} contents, {len(lib['styles'])} styles"
+        else:
+            note = (f"{len(lib['contents'])} contents, no style library ({sp.name} "
+                    f"{'built for another checkpoint' if own is not None else 'missing'}: run python -m "
+                    f"style_gen_node.library --model {model}); BVH exemplars work")
+    b.library = lib
+    b.info["library"] = note
+    return b
+
+
 class GeneratorService:
     KEEP_GENERATIONS = 32  # served motions a live change can still name (each ~0.2 MB)
 
@@ -176,9 +211,18 @@ class GeneratorService:
             self.not_trained = None
 
     @classmethod
-    def from_model_dir(cls, model_dir=None, config: ServiceConfig | None = None, denoiser_file: str = "denoiser.pt"):
+    def from_model_dir(cls, model_dir=None, config: ServiceConfig | None = None, denoiser_file: str = "denoiser.pt",
+                       model: str = "proposed"):
+        """``model``: ``proposed`` (the denoiser ``denoiser_file``), ``mcm_ldm`` (the modulation-only baseline's
+        denoiser) or a table-2 baseline, ``motion_puzzle`` / ``motion_diffuse`` (:mod:`style_gen_node.baselines`),
+        so a user can run the paper's comparison live through the same service."""
+        if model not in MODELS:
+            raise ValueError(f"model {model!r}: expected one of {list(MODELS)}")
         try:
-            return cls(GeneratorBundle.load(model_dir, denoiser_file), config)
+            if model in ("proposed", "mcm_ldm"):
+                return cls(GeneratorBundle.load(model_dir, denoiser_file if model == "proposed" else
+                                                "denoiser_mcm_ldm.pt"), config)
+            return cls(baseline_bundle(model, model_dir), config)
         except NotTrained as e:
             return cls(None, config, load_error=str(e))
 
@@ -265,7 +309,8 @@ class GeneratorService:
                 raise RequestError(f"unknown {role} id {spec!r}; library {role} ids: {known}")
             entry = lib[spec]
             if role == "style":
-                return _Motion(torch.empty(0, 263), spec, embedding=entry["embedding"].float())
+                emb = entry.get("embedding")
+                return _Motion(torch.empty(0, 263), spec, embedding=None if emb is None else emb.float())
             return _Motion(entry["features"].float(), spec, latent=entry["latent"].float())
         need = self.config.min_content_s if role == "content" else self.config.min_style_s
         if x.shape[0] < need * FPS:
@@ -305,6 +350,10 @@ class GeneratorService:
 
     def _generate(self, req: Request, g: float, seed: int, steps: int, dur: float, t0: float) -> Result:
         b = self.bundle
+        labels_only = hasattr(b, "label_condition")  # MotionDiffuse-style: conditioned on labels, not an exemplar
+        if labels_only and (looks_like_path(req.content) or looks_like_path(req.style) or is_blend(req.style)):
+            raise RequestError("model motion_diffuse is conditioned on content and style labels: give library ids "
+                               "(no BVH path or blend)")
         content = self.resolve(req.content, "content")
         style = self.resolve_style(req.style)
         T_avail = content.features.shape[0]
@@ -324,10 +373,16 @@ class GeneratorService:
                 raise RequestError(f"duration_s {dur:g} is shorter than the minimum {self.config.min_content_s:g} s")
         x = content.features[:T][None]
         latent = content.latent[None] if content.latent is not None and T == T_avail else None
-        emb = style.embedding if style.embedding is not None else b.style_embedding(style.features)
+        if labels_only:
+            emb = b.label_condition(content.label, style.label)[0]
+        else:
+            emb = style.embedding if style.embedding is not None else b.style_embedding(style.features)
         sampler = self.config.sampler
 
-        def gen(lam: float) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
+        def gen(lam: float) -> tuple[np.ndarray, np.ndarray, torch.Tensor | None]:
+            if not hasattr(b, "stylize_latent"):  # a table-2 baseline: no latent to keep for a live change
+                f, j = b.stylize(x, emb[None], lam, seed, sampler, steps)
+                return (*self._finish(f, j, x, req.style_parts), None)
             z = b.stylize_latent(x, emb[None], lam, seed, sampler, steps, content_latent=latent)
             return (*self._finish_motion(z, x, req.style_parts), z)
 
@@ -339,9 +394,16 @@ class GeneratorService:
             feats, joints, z = gen(g)
         if req.style_parts:
             notes.append(f"style on the {req.style_parts} body only")
-        how = (f"from the content noised to {sampler.start:g}, guidance weight {sampler.weight(g):g}"
-               if sampler.start > 0 else f"guidance weight {sampler.weight(g):g}")
-        msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g} ({how}), seed {seed}"
+        kind = b.info.get("kind")
+        if kind == "motion_puzzle":
+            msg = f"generated {T} frames ({T / FPS:g} s) by the Motion Puzzle-style baseline, style codes at {g:g}"
+        elif kind == "motion_diffuse":
+            msg = (f"generated {T} frames ({T / FPS:g} s) by the MotionDiffuse-style baseline from the labels "
+                   f"({content.label}, {style.label}), guidance {g:g}, seed {seed}")
+        else:
+            how = (f"from the content noised to {sampler.start:g}, guidance weight {sampler.weight(g):g}"
+                   if sampler.start > 0 else f"guidance weight {sampler.weight(g):g}")
+            msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g} ({how}), seed {seed}"
         if notes:
             msg += "; " + "; ".join(notes)
         motion_id = self._remember(Generation("", content.label, x, latent, style.label, emb, g, seed, steps,
@@ -351,8 +413,11 @@ class GeneratorService:
 
     def _finish_motion(self, z: torch.Tensor, x: torch.Tensor, style_parts: str) -> tuple[np.ndarray, np.ndarray]:
         """A sampled latent -> (raw features (T, 263), joints (T, 22, 3), generator frame), part-wise style applied."""
+        return self._finish(*self.bundle.decode(z, x.shape[1]), x, style_parts)
+
+    def _finish(self, feats: torch.Tensor, joints: torch.Tensor, x: torch.Tensor,
+                style_parts: str) -> tuple[np.ndarray, np.ndarray]:
         b = self.bundle
-        feats, joints = b.decode(z, x.shape[1])
         feats, joints = feats[0].cpu().numpy(), joints[0].cpu().numpy()
         if style_parts:
             # part-wise style: the content's features outside the styled part (human_motion.parts)
@@ -392,6 +457,9 @@ class GeneratorService:
                 if old is None:
                     raise RequestError(f"motion {req.motion_id!r} was not generated by this node (it keeps the last "
                                        f"{self.KEEP_GENERATIONS} it served)")
+                if old.z is None:
+                    raise RequestError(f"motion {old.motion_id} was made by a baseline without a latent to keep: a "
+                                       "live change needs the proposed model (model:=proposed)")
                 T = old.frames
                 k = int(req.from_frame)
                 if not 1 <= k <= T - 2:
@@ -403,6 +471,8 @@ class GeneratorService:
                 style_label, emb = old.style_label, old.embedding
                 if str(req.style).strip():
                     st = self.resolve_style(str(req.style))
+                    if st.embedding is None and not st.features.shape[0]:
+                        raise RequestError(f"style {req.style!r} has no embedding for this model")
                     b = self.bundle
                     emb = st.embedding if st.embedding is not None else b.style_embedding(st.features)
                     style_label = st.label
