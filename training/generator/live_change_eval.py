@@ -114,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
           f"| the same: p95 / max | {summary['ratio_p95']:.2f} / {summary['ratio_max']:.2f} |",
           f"| spliced references feasible | {100 * summary['feasible']:.1f} % |",
           f"| SR spliced (the live change) | {100 * summary['sr_spliced']:.1f} % |",
-          f"| SR before (the running lambda throughout) | {100 * summary['sr_before']:.1f} % |",
-          f"| SR after (the new lambda throughout) | {100 * summary['sr_after']:.1f} % |", ""]
+          f"| SR before (the running motion, unchanged) | {100 * summary['sr_before']:.1f} % |",
+          f"| SR after (the regenerated motion retargeted alone, no splice) | {100 * summary['sr_after']:.1f} % |", ""]
     a.out.with_suffix(".md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     return 0
