@@ -73,3 +73,16 @@ def short_bvh(src: Path, dst: Path, frames: int) -> Path:
     out = lines[:i + 1] + [f"Frames:\t{frames}", lines[i + 2]] + lines[i + 3:i + 3 + frames]
     dst.write_text("\n".join(out) + "\n")
     return dst
+
+
+def overfit(loss_fn, params, steps: int = 40, lr: float = 3e-3) -> list[float]:
+    """Adam on one fixed batch: the losses (a trainer's loss must fall on data it can memorise)."""
+    opt = torch.optim.Adam(params, lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss = loss_fn()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return losses

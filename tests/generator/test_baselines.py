@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from gen_helpers import synthetic_features, write_tiny_checkpoints
+from gen_helpers import overfit, synthetic_features, write_tiny_checkpoints
 from style_gen_node.baselines import MOTION_DIFFUSE_FILE, MOTION_PUZZLE_FILE, MotionDiffuseBundle, MotionPuzzleBundle
 from style_gen_node.models import motion_diffuse as MD
 from style_gen_node.models import motion_puzzle as MP
@@ -23,16 +23,6 @@ def _fixed(B=4, T=48, seed=0):
     return torch.stack([torch.as_tensor(synthetic_features(T, seed + s), dtype=torch.float32) for s in range(B)])
 
 
-def _overfit(loss_fn, params, steps=30, lr=3e-3):
-    opt = torch.optim.Adam(params, lr=lr)
-    losses = []
-    for _ in range(steps):
-        loss = loss_fn()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
-    return losses
 
 
 def test_part_columns_partition_the_features():
@@ -71,7 +61,7 @@ def test_motion_puzzle_loss_learns_a_fixed_batch():
     a, b = _fixed(seed=0), _fixed(seed=10)
     mean, std = torch.zeros(263), torch.ones(263)
     sa, sb = torch.tensor([0, 0, 1, 1]), torch.tensor([2, 2, 3, 3])
-    losses = _overfit(lambda: puzzle_loss(m, a, b, mean, std, sa, sb)[0], m.parameters())
+    losses = overfit(lambda: puzzle_loss(m, a, b, mean, std, sa, sb)[0], m.parameters(), steps=30)
     assert np.mean(losses[-5:]) < 0.7 * np.mean(losses[:5]), losses
 
 
@@ -87,7 +77,7 @@ def test_motion_diffuse_loss_learns_and_guidance_branches(prediction):
     mask[2:, 20:] = False
     cond = torch.tensor([[1, 1], [2, 2], [1, 2], [2, 1]])
     t = torch.tensor([10, 200, 500, 900])
-    losses = _overfit(lambda: MD.diffusion_loss(m, sched, x, mask, cond, torch.Generator().manual_seed(0), t=t,
+    losses = overfit(lambda: MD.diffusion_loss(m, sched, x, mask, cond, torch.Generator().manual_seed(0), t=t,
                                                 drop=False), m.parameters(), steps=40)
     assert np.mean(losses[-5:]) < 0.7 * np.mean(losses[:5]), losses
     # padding is not attended to: a padded row predicts like the unpadded one on its valid frames

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from gen_helpers import synthetic_features, tiny_models
+from gen_helpers import overfit, synthetic_features, tiny_models
 from style_gen_node.diffusion import NoiseSchedule
 from human_motion.features import FeatureStats
 from training.generator import physics as P
@@ -66,16 +66,6 @@ def _fixed_motion(B=4, T=40):
     return x, torch.ones(B, T, dtype=torch.bool)
 
 
-def _overfit(loss_fn, params, steps=40, lr=3e-3):
-    opt = torch.optim.Adam(params, lr=lr)
-    losses = []
-    for _ in range(steps):
-        loss = loss_fn()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
-    return losses
 
 
 def test_vae_loss_overfits_a_small_batch():
@@ -83,7 +73,7 @@ def test_vae_loss_overfits_a_small_batch():
     x, m = _fixed_motion()
     torch.manual_seed(0)
     zero, one = torch.zeros(263), torch.ones(263)
-    losses = _overfit(lambda: vae_loss(vae, x, m, zero, one)[0], vae.parameters())
+    losses = overfit(lambda: vae_loss(vae, x, m, zero, one)[0], vae.parameters())
     assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:5]), losses
 
 
@@ -94,7 +84,7 @@ def test_style_loss_overfits_a_small_batch():
     labels = torch.tensor([0, 0, 1, 1, 2, 2, 3, 3])
     x = x + 2 * labels[:, None, None].float()  # a learnable style signal
     m = torch.ones(8, 60, dtype=torch.bool)
-    losses = _overfit(lambda: style_loss(enc, x, m, labels)[0], enc.parameters())
+    losses = overfit(lambda: style_loss(enc, x, m, labels)[0], enc.parameters())
     assert np.mean(losses[-5:]) < 0.7 * np.mean(losses[:5]), losses
 
 
@@ -118,7 +108,7 @@ def test_diffusion_loss_overfits_a_small_batch(variant):
         mse.append(parts["mse"])
         return loss
 
-    losses = _overfit(step, den.parameters(), steps=40)
+    losses = overfit(step, den.parameters(), steps=40)
     assert np.mean(losses[-5:]) < np.mean(losses[:5]), losses
     assert np.mean(mse[-5:]) < 0.7 * np.mean(mse[:5]), mse
     # the frozen models did not change

@@ -29,7 +29,7 @@ from style_gen_node.models.motion_diffuse import NULL, SIZES, MotionDiffuse, dif
 from training import datasets as TD
 from training.generator import common as C
 
-from . import data_summary, export, frozen_stats, resume, run_parser, vocabularies
+from . import data_summary, export, frozen_stats, resume, run_parser, train_loop, vocabularies
 
 NAME = "motion_diffuse"
 
@@ -97,36 +97,21 @@ def main(argv=None, index=None) -> int:
         model.train()
         return {"val_mse": v.item()}
 
-    def write(step: int, vals: dict) -> Path:
+    def write(step: int, vals: dict, wall: float) -> Path:
         meta = {"batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
-                "train_wall_s": wall0 + time.time() - t0, "data": data_summary(index, len(train_ds)),
+                "train_wall_s": wall, "data": data_summary(index, len(train_ds)),
                 "stats_from": "vae.pt", **vals}
         return export(a.out / MOTION_DIFFUSE_FILE, NAME, model, cfg, vck, step, meta)
 
-    vals: dict = {}
-    t0 = time.time()
-    while step < a.steps:
+    def batch_loss(step: int) -> tuple[torch.Tensor, dict]:
         train_ds.set_epoch(step)
         rng = np.random.default_rng([a.seed, step])
         x, m, c = labelled_batch([train_ds[int(i)] for i in rng.integers(0, len(train_ds), a.batch)], ct, st)
         loss = diffusion_loss(model, sched, x.to(device), m.to(device), c.to(device), gen)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
-        step += 1
-        if step % a.val_every == 0 or step == a.steps:
-            vals = validate()
-        if step % a.log_every == 0 or step == a.steps:
-            log.add(step, wall0 + time.time() - t0, loss=loss.item(), **vals)
-        prog(step, loss=loss.item(), **vals)
-        if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, model, opt, {"wall_s": wall0 + time.time() - t0, "vae_uid": vck["uid"],
-                                                   "vocab": [contents, styles]})
-            if a.export_every and step % a.export_every == 0:
-                write(step, vals)
-    vals = validate()
-    out = write(step, vals)
+        return loss, {"loss": loss.item()}
+
+    out, vals = train_loop(a, model, opt, step, state, wall0, batch_loss, validate, log, prog, write,
+                           {"vae_uid": vck["uid"], "vocab": [contents, styles]})
     print(f"[{NAME}] wrote {out} at step {step}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 

@@ -36,7 +36,7 @@ from style_gen_node.models.style_encoder import supcon_loss
 from training.generator import common as C
 from training.generator import physics as P
 
-from . import PairWindows, data_summary, export, frozen_stats, resume, run_parser
+from . import PairWindows, data_summary, export, frozen_stats, resume, run_parser, train_loop
 
 NAME = "motion_puzzle"
 
@@ -143,34 +143,18 @@ def main(argv=None, index=None) -> int:
         model.train()
         return {f"val_{k}": vp[k] for k in ("loss", "rec", "rec_joint", "style", "cycle")}
 
-    def write(step: int, vals: dict) -> Path:
+    def write(step: int, vals: dict, wall: float) -> Path:
         meta = {"batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed, "window": [a.min_len, a.max_len],
-                "train_wall_s": wall0 + time.time() - t0, "data": data_summary(index, len(train.clips)),
+                "train_wall_s": wall, "data": data_summary(index, len(train.clips)),
                 "stats_from": "vae.pt", **w, **vals}
         return export(a.out / MOTION_PUZZLE_FILE, NAME, model, cfg, vck, step, meta)
 
-    vals: dict = {}
-    t0 = time.time()
-    while step < a.steps:
+    def batch_loss(step: int) -> tuple[torch.Tensor, dict]:
         b = train.batch(step, a.batch)
-        loss, parts = puzzle_loss(model, b["a"].to(device), b["b"].to(device), mean, std, b["style_a"],
-                                  b["style_b"], **w)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
-        step += 1
-        if step % a.val_every == 0 or step == a.steps:
-            vals = validate()
-        if step % a.log_every == 0 or step == a.steps:
-            log.add(step, wall0 + time.time() - t0, **parts, **vals)
-        prog(step, **{k: v for k, v in parts.items() if k in ("loss", "rec", "style", "cycle", "foot")}, **vals)
-        if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, model, opt, {"wall_s": wall0 + time.time() - t0, "vae_uid": vck["uid"]})
-            if a.export_every and step % a.export_every == 0:
-                write(step, vals)
-    vals = validate()
-    out = write(step, vals)
+        return puzzle_loss(model, b["a"].to(device), b["b"].to(device), mean, std, b["style_a"], b["style_b"], **w)
+
+    out, vals = train_loop(a, model, opt, step, state, wall0, batch_loss, validate, log, prog, write,
+                           {"vae_uid": vck["uid"]}, shown=("loss", "rec", "style", "cycle", "foot"))
     print(f"[{NAME}] wrote {out} at step {step}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 
