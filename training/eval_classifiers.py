@@ -61,10 +61,32 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--layers", type=int, default=4)
     p.add_argument("--dropout", type=float, default=0.2)
     p.add_argument("--noise", type=float, default=0.005, help="Gaussian joint-position noise in training (m)")
+    p.add_argument("--mirror", type=float, default=0.0,
+                   help="share of training windows mirrored left/right (lateral axis negated, left/right joints and "
+                        "left/right content labels swapped; the style label is kept)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--limit-clips", type=int, default=0, help="use every k-th clip so each split has about this many (tests)")
     p.add_argument("--no-resume", action="store_true", help="ignore an existing training state")
     return p.parse_args(argv)
+
+
+def mirror_windows(x: torch.Tensor, content: torch.Tensor, share: float,
+                   contents: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mirror a random ``share`` of the (B, T, 66) root-relative joint windows through the sagittal plane (x -> -x,
+    left <-> right joints) and swap their left/right content labels (a mirrored walk-left is a walk-right)."""
+    from human_motion.skeleton import mirror_label, mirror_permutation
+
+    flip = torch.rand(x.shape[0]) < share
+    if not flip.any():
+        return x, content
+    B, T, _ = x.shape
+    j = x.reshape(B, T, -1, 3)
+    m = j[:, :, list(mirror_permutation())].clone()
+    m[..., 0] = -m[..., 0]
+    x = torch.where(flip[:, None, None], m.reshape(B, T, -1), x)
+    swap = torch.tensor([contents.index(mirror_label(c)) if mirror_label(c) in contents else i
+                         for i, c in enumerate(contents)])
+    return x, torch.where(flip, swap[content], content)
 
 
 def _subset(clips: list, n: int) -> list:
@@ -198,7 +220,7 @@ def main(argv=None) -> dict:
         model.set_input_stats(x.mean(0), x.std(0))
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     config = {k: getattr(args, k) for k in ("seed", "samples_per_epoch", "batch", "lr", "weight_decay", "window",
-                                            "min_len", "stride", "hidden", "layers", "dropout", "noise",
+                                            "min_len", "stride", "hidden", "layers", "dropout", "noise", "mirror",
                                             "limit_clips", "arch")}
     state_path = state_dir / "train_state.pt"
     history: list[dict] = []
@@ -228,12 +250,15 @@ def main(argv=None) -> dict:
             idx = range(b * args.batch, min((b + 1) * args.batch, args.samples_per_epoch))
             batch = train_ds.batch(list(idx))
             x = E.root_relative_joints(batch["features"], batch["mask"])
+            content = batch["content"]
+            if args.mirror > 0:
+                x, content = mirror_windows(x, content, args.mirror, list(L.CONTENTS))
             if args.noise > 0:
                 x = x + args.noise * torch.randn_like(x) * batch["mask"][..., None]
             emb = model.encode_joints(x, batch["mask"])
             h = model.drop(emb)
             loss = Fn.cross_entropy(model.style_head(h), batch["style"]) + \
-                Fn.cross_entropy(model.content_head(h), batch["content"])
+                Fn.cross_entropy(model.content_head(h), content)
             opt.zero_grad()
             loss.backward()
             opt.step()

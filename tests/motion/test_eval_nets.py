@@ -148,3 +148,26 @@ def test_judge_table_reports_each_data_set_and_split(shipped, shared_data):
     # style and content) is the weak part, which is why SRA is reported per data set
     assert by["dataset-2"]["style_accuracy"] >= 0.95 > by["dataset-1"]["style_accuracy"]
     assert "| dataset-1 | test |" in markdown(rows)
+
+
+def test_mirroring_swaps_sides_and_side_labels_and_is_an_involution():
+    import torch
+
+    import human_motion.labels as L
+    from human_motion.skeleton import SMPL22_JOINT_NAMES as N, mirror_label, mirror_permutation
+    from training.eval_classifiers import mirror_windows
+
+    p = mirror_permutation()
+    assert N[p[N.index("left_wrist")]] == "right_wrist" and p[N.index("head")] == N.index("head")
+    assert mirror_label("walk-turn-left") == "walk-turn-right" and mirror_label("bow") == "bow"
+    x = torch.randn(6, 8, 66)
+    c = torch.tensor([L.CONTENTS.index(n) for n in ("walk-left", "walk-right", "bow", "walk", "wave-left-hand", "run")])
+    y, cy = mirror_windows(x, c, 1.0, list(L.CONTENTS))
+    assert [L.CONTENTS[i] for i in cy] == ["walk-right", "walk-left", "bow", "walk", "wave-right-hand", "run"]
+    j, k = x.reshape(6, 8, 22, 3), y.reshape(6, 8, 22, 3)
+    assert torch.equal(k[..., N.index("right_hip"), 0], -j[..., N.index("left_hip"), 0])
+    assert torch.equal(k[..., N.index("right_hip"), 1:], j[..., N.index("left_hip"), 1:])
+    z, cz = mirror_windows(y, cy, 1.0, list(L.CONTENTS))
+    assert torch.equal(z, x) and torch.equal(cz, c)
+    u, cu = mirror_windows(x, c, 0.0, list(L.CONTENTS))
+    assert torch.equal(u, x) and torch.equal(cu, c)

@@ -5,6 +5,10 @@
 For each style: the content is a test-split walk in the ``normal`` style, the exemplar a test-split clip of
 the target style (a walk where the test split has one) (neither was seen in training), the result the full model at lambda = 1 (seed 0). Writes
 ``gen_<style>.mp4`` and a still ``gen_<style>.png`` (frames 0, 1/3, 2/3 of the clip stacked).
+
+``--baselines``: ``compare_<style>.{mp4,png}`` instead, the same content and exemplar with the results of the full
+model, the Motion Puzzle-style baseline (the exemplar's part codes) and the MotionDiffuse-style baseline (the labels
+walk + the exemplar's style; seed 0) side by side (paper table 2's systems; issue 20).
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--guidance", type=float, default=1.0)
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--out", type=Path, default=Path("docs/media"))
+    ap.add_argument("--baselines", action="store_true", help="render the full model beside the table-2 baselines")
     a = ap.parse_args(argv)
     import imageio.v3 as iio
     import torch
@@ -51,11 +56,21 @@ def main(argv: list[str] | None = None) -> int:
                  j[0].numpy()]
         short = lambda k: k.replace("dataset-1_", "d1 ").replace("dataset-2_", "d2 ")  # noqa: E731
         titles = [f"content {short(content.key)}", f"exemplar {short(ex.key)}", f"result: {style}, λ={a.guidance:g}"]
-        mp4 = render_animation(clips, a.out / f"gen_{style}.mp4", titles=titles, fps=20.0, panel_px=220)
+        name = "gen"
+        if a.baselines:
+            from style_gen_node.baselines import MotionDiffuseBundle, MotionPuzzleBundle
+
+            mp, md = MotionPuzzleBundle.load(a.model_dir), MotionDiffuseBundle.load(a.model_dir)
+            _, jp = mp.stylize(mp.normalize(xc)[None], mp.style_embedding(mp.normalize(xe))[None], a.guidance)
+            _, jd = md.stylize(md.normalize(xc)[None], md.label_condition(content.content, style), a.guidance, 0)
+            clips += [jp[0].numpy(), jd[0].numpy()]
+            titles = titles[:2] + [f"proposed: {style}", "Motion Puzzle-style", f"MotionDiffuse-style ({style})"]
+            name = "compare"
+        mp4 = render_animation(clips, a.out / f"{name}_{style}.mp4", titles=titles, fps=20.0, panel_px=220)
         frames = render_frames(clips, titles, panel_px=220)
         still = np.concatenate([frames[int(k * (len(frames) - 1) / 3)] for k in range(3)], axis=0)
-        iio.imwrite(a.out / f"gen_{style}.png", still)
-        print(f"{style}: {mp4} ({mp4.stat().st_size / 1e3:.0f} kB), {a.out / f'gen_{style}.png'}")
+        iio.imwrite(a.out / f"{name}_{style}.png", still)
+        print(f"{style}: {mp4} ({mp4.stat().st_size / 1e3:.0f} kB), {a.out / f'{name}_{style}.png'}")
     return 0
 
 

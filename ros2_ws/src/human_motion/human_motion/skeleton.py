@@ -231,3 +231,16 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
 def skeleton_offsets(joints_frame: np.ndarray) -> np.ndarray:
     """HumanML3D-style offsets ``(22, 3)``: raw rest direction times the bone length of one frame."""
     return RAW_OFFSETS * bone_lengths(np.asarray(joints_frame, dtype=np.float64))[:, None]
+
+
+def mirror_permutation(names: tuple[str, ...] = SMPL22_JOINT_NAMES) -> tuple[int, ...]:
+    """Index of each joint's left/right counterpart (itself on the midline): with the lateral axis negated, a
+    motion mirrored through the sagittal plane."""
+    def other(n: str) -> str:
+        return n.replace("left", "@").replace("right", "left").replace("@", "right")
+    return tuple(names.index(other(n)) for n in names)
+
+
+def mirror_label(name: str) -> str:
+    """``walk-left`` <-> ``walk-right``, ``wave-left-hand`` <-> ``wave-right-hand``; others unchanged."""
+    return name.replace("left", "@").replace("right", "left").replace("@", "right")
