@@ -7,6 +7,9 @@ the tracker table.
    every SRA is read beside; the dataset-2 protocol (issue 14's primary figure: dataset-2 test contents x an
    exemplar of another dataset-2 style, ``training.generator.lever_eval --split test``) for the full model, "w/o
    both" and the modulation-only baseline, by both judges (``--d2-actions``, 0 to skip).
+   The comparison table (paper table 2, ``training.generator.compare_eval``): the full model beside the MCM-LDM-,
+   Motion Puzzle- and MotionDiffuse-style baselines on the same dataset-2 walking actions and seeds, generate ->
+   G1 reference -> ``--compare-rollouts`` tracked rollouts each (``--compare-actions``, 0 to skip).
 1. Generation (paper tables 2 and 4, and the lambda sweep): ``training.generator.evaluate`` on the
    held-out test split: full model, regularisation ablations and the modulation-only baseline, FMD / CRA /
    SRA / FSF / A_pos / J_pos, and the simulated success rate of the generated walking-type motions
@@ -170,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
                     "table (default: --rollouts)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--d2-actions", type=int, default=64, help="actions of the dataset-2 protocol (0: skip it)")
+    ap.add_argument("--compare-actions", type=int, default=16, help="actions of the comparison table (paper table 2: "
+                    "the full model beside the MCM-LDM-, Motion Puzzle- and MotionDiffuse-style baselines; 0: skip)")
+    ap.add_argument("--compare-rollouts", type=int, default=64, help="tracker rollouts per action in that table")
     ap.add_argument("--out", type=Path, default=Path("reports/evaluation"))
     a = ap.parse_args(argv)
     from training.generator import evaluate as GE
@@ -179,6 +185,13 @@ def main(argv: list[str] | None = None) -> int:
     pre = judges_section(a.out) + [""]
     if a.d2_actions:
         pre += dataset2_section(a.out, a.d2_actions) + [""]
+    if a.compare_actions:
+        from training.generator import compare_eval
+
+        compare_eval.main(["--actions", str(a.compare_actions), "--rollouts", str(a.compare_rollouts), "--workers",
+                           str(a.workers), "--cache", str(a.out / "cache" / "comparison"),
+                           "--out", str(a.out / "comparison.json")])
+        pre += ["#" + (a.out / "comparison.md").read_text(), ""]
     gen_args = ["--actions", str(a.actions), "--sim-rollouts", str(a.rollouts), "--workers", str(a.workers),
                 "--out", str(a.out / "generation")]
     GE.main(gen_args)
@@ -189,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     tr_rollouts = a.tracker_rollouts or a.rollouts
     rows = tracker_table(a.out, real, stylized, tr_rollouts, a.workers)
     cmd = " ".join(["python -m training.evaluate_all"] + (argv if argv is not None else sys.argv[1:]))
-    md = [f"# StyleG1 evaluation report", "", f"Command: `{cmd}` (wall {time.monotonic() - t0:.0f} s on this machine).",
+    md = ["# StyleG1 evaluation report", "", f"Command: `{cmd}` (wall {time.monotonic() - t0:.0f} s on this machine).",
           "", *pre, "## Generation, all test contents (both data sets)", "", (a.out / "generation" / "report.md").read_text().split("\n", 2)[2].replace("](sweep.png)", "](generation/sweep.png)").replace("Command:", "Generation step:", 1), "",
           "## Tracker (paper table 3)", "",
           f"Real: {len(real)} held-out retargeted walking references (test split: {', '.join(WALK_CONTENTS)}); "

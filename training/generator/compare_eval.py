@@ -36,6 +36,16 @@ PAPER = {
     "full": {"label": "proposed", "SRA": 0.5555, "SR": 0.9602},
 }
 ROWS = ("full", "mcm_ldm", "motion_puzzle", "motion_diffuse")
+ROW_FILES = {"full": "denoiser.pt", "mcm_ldm": "denoiser_mcm_ldm.pt", "motion_puzzle": "motion_puzzle.pt",
+             "motion_diffuse": "motion_diffuse.pt"}
+
+
+def row_tag(name: str, model_dir: Path) -> str:
+    """``<row>-<first 8 hex of its checkpoint's sha256>``: a replaced checkpoint is generated and tracked again."""
+    import hashlib
+
+    f = Path(model_dir) / ROW_FILES[name]
+    return f"{name}-{hashlib.sha256(f.read_bytes()).hexdigest()[:8]}" if f.is_file() else name
 
 
 def comparison_actions(index, n: int, seed: int, frames: int):
@@ -145,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     sha = policy_fingerprint(a.policy)
     rows = []
     for name in a.rows:
-        gen_file, sim_file = cache / f"{name}.npz", cache / f"{name}_sim_r{a.rollouts}.json"
+        tag = row_tag(name, a.model_dir)
+        gen_file, sim_file = cache / f"{tag}.npz", cache / f"{tag}_sim_r{a.rollouts}.json"
         try:
             bundle, lam, embed = load_row(name, a.model_dir)
         except Exception as e:  # noqa: BLE001 - a missing baseline is reported, the others still run
@@ -164,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             np.savez_compressed(gen_file, gen_s=gen_s, **{f"f{i}": g["features"] for i, g in enumerate(gens)},
                                 **{f"j{i}": g["joints"] for i, g in enumerate(gens)})
         feats, joints = [g["features"] for g in gens], [g["joints"] for g in gens]
-        row = {"name": name, "lambda": lam, "gen_s_per_motion": gen_s}
+        row = {"name": name, "checkpoint": tag, "lambda": lam, "gen_s_per_motion": gen_s}
         for k, (jn, jck) in enumerate(judges):
             r = recognition_scores(jn, jck, feats, actions, real_emb if k == 0 else None)
             sfx = "" if k == 0 else f"_judge{k + 1}"
@@ -179,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         row["per_action_fsf"] = kin["FSF"].tolist()
         sim = json.loads(sim_file.read_text()) if sim_file.is_file() else {}
         if sim.get("policy_sha") != sha:
-            sim = simulate(joints, name, a.policy, a.rollouts, a.workers, cache / "refs")
+            sim = simulate(joints, tag, a.policy, a.rollouts, a.workers, cache / "refs")
             sim["policy_sha"] = sha
             sim_file.write_text(json.dumps(sim, indent=1))
         row.update(sim)
