@@ -150,8 +150,16 @@ def test_bad_goals_are_refused(graph):
         c.close()
 
 
-def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_data):
-    """Bridge (lockstep, 1 kHz PD) and tracker (the shipped policy) as separate processes: a test-split walk,
+# (test-split clip, tracking-error bound): a walk, and a non-walking held-out reference (issue 16: the deployed
+# generalist executes a gesture with stance to its end; offline, 2 rollouts each with pushes, it completed every
+# bow / guide / byebye clip of the test split and 12 of 14 raise-up-both-hands rollouts, 6 of 14 wave-both-hands)
+# (measured over DDS: walk 0.031, bow 0.025; a robot standing still scores ~0.043 on a walk)
+HELD_OUT = [("dataset-2_walk_exhausted_001", 0.036), ("dataset-1_bow_angry_001", 0.036)]
+
+
+@pytest.mark.parametrize("key, max_error", HELD_OUT)
+def test_shipped_policy_executes_a_held_out_real_reference_over_dds(tmp_path, shared_data, key, max_error):
+    """Bridge (lockstep, 1 kHz PD) and tracker (the shipped policy) as separate processes: a test-split clip,
     retargeted here, runs to its end without a fall."""
     import json
 
@@ -159,7 +167,6 @@ def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_
     from retarget_node.human_input import load_bvh_rep103
     from styleg1_ros.messages import reference_to_msg
 
-    key = "dataset-2_walk_exhausted_001"
     assert json.loads(open("models/eval/split.json").read())["splits"]["test"].count(key) == 1
     bvh = next((shared_data / "bandai_namco_motion" / "dataset").rglob(f"{key}.bvh"))
     joints, fps = load_bvh_rep103(bvh)
@@ -183,7 +190,7 @@ def test_shipped_policy_executes_a_held_out_real_walk_over_dds(tmp_path, shared_
     # ground-truth subscription loses the first or last samples of a 5x-real-time lockstep trial now and then,
     # which made a path bound here flaky). Measured here: ~52 % of the reference's displacement, veering ~60 deg.
     print(f"\nshipped policy on held-out {key} ({ref.duration:.1f} s): completed, tracking error {res.tracking_error:.4f}")
-    assert res.tracking_error < 0.036, res.tracking_error
+    assert res.tracking_error < max_error, res.tracking_error
 
 
 def test_offline_evaluation_runs_the_trial_as_the_deployed_path_does(tmp_path, shared_data):
