@@ -105,7 +105,9 @@ def test_lambda_changed_twice_during_one_walk(job):
                                                                                   c.max_reference_step_rad)
         print(f"splice at {c.splice_frame}: step {c.max_splice_step_rad:.3f} rad vs the reference's own "
               f"{c.max_reference_step_rad:.3f} ({c.max_splice_step_rad / c.max_reference_step_rad:.2f}x)")
-    # the graph keeps serving after all of it
+    # the graph keeps serving after all of it (asked a moment after the trial's end: a request in the same
+    # millisecond may be handled before the tracker's final status, and is then refused for the trial's end instead)
+    time.sleep(0.5)
     r = change(job, guidance_scale=1.0)
     assert not r.success and "no trial is running" in r.message
     o2 = job.trial("walk", "proud", guidance=0.5, seed=1, duration_s=2.0)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -144,14 +144,18 @@ class LiveChange:
         self.expected_s = 1.0     # wall seconds a change takes (updated from the measured ones)
         self.lock = threading.Lock()
         self.busy = threading.Lock()  # one change at a time
+        # status callbacks one at a time, in the order they arrive: on the reentrant group two executor threads could
+        # finish them out of order and leave an older TRACKING status as the latest after the trial's final IDLE one
         self.node.create_subscription(TrackingStatus, "/tracker/status", self.on_status,
-                                      TOPICS["/tracker/status"].qos(), callback_group=cb)
+                                      TOPICS["/tracker/status"].qos(), callback_group=MutuallyExclusiveCallbackGroup())
         self.retarget = self.node.create_client(RetargetMotion, "/retarget/retarget", callback_group=cb)
         self.update = self.node.create_client(UpdateReference, "/tracker/update_reference", callback_group=cb)
         self.node.create_service(ChangeStyle, "/style_gen/change", self.on_change, callback_group=cb)
 
-    def on_status(self, msg: TrackingStatus) -> None:
-        now = time.monotonic()
+    def on_status(self, msg: TrackingStatus, info: dict) -> None:
+        # the middleware's reception time, not this callback's: a busy executor runs queued callbacks in a burst, and
+        # timing the robot clock by the burst overestimated its rate 2.5x (a lead past the end of the motion)
+        now = float(info.get("received_timestamp", time.time_ns())) * 1e-9
         with self.lock:
             self.status = (now, msg)
         self.rate.add(now, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
@@ -194,10 +198,10 @@ class LiveChange:
                 raise ValueError(f"{name} {v} must be finite, in [0, 30] s (0 = default)")
         with self.lock:
             status = self.status
-        if status is None or status[1].mode != TrackingStatus.MODE_TRACKING or time.monotonic() - status[0] > 2.0:
+        if status is None or status[1].mode != TrackingStatus.MODE_TRACKING or time.time() - status[0] > 2.0:
             why = "no /tracker/status received" if status is None else \
                 f"the tracker's last status is {('idle', 'tracking', 'hold', 'stopped')[min(status[1].mode, 3)]}" \
-                + ("" if time.monotonic() - status[0] <= 2.0 else f", {time.monotonic() - status[0]:.1f} s ago")
+                + ("" if time.time() - status[0] <= 2.0 else f", {time.time() - status[0]:.1f} s ago")
             raise ValueError(f"no trial is running: nothing to change ({why})")
         ref_id = status[1].reference_id
         motion_id = ref_id[len("ref-"):] if ref_id.startswith("ref-") else ""
@@ -209,8 +213,14 @@ class LiveChange:
         for attempt in range(RETRIES):
             with self.lock:
                 wall, st = self.status
-            plan = plan_splice(int(st.frame), time.monotonic() - wall, REFERENCE_FPS, 20.0, self.rate.rate(),
+            plan = plan_splice(int(st.frame), max(time.time() - wall, 0.0), REFERENCE_FPS, 20.0, self.rate.rate(),
                                self.expected_s, lead)
+            frames = self.gen.core.generations[motion_id].frames
+            if plan.from_frame >= frames - 2:
+                raise ValueError(f"the running trial ends before a change could take over: the robot is at "
+                                 f"{st.frame / REFERENCE_FPS:.1f} s of {(frames - 1) / 20.0:.1f} s, and a change takes "
+                                 f"effect {plan.splice_frame / REFERENCE_FPS - st.frame / REFERENCE_FPS:.1f} s later "
+                                 f"(the 1 s preview + a {plan.lead_s:.1f} s lead)")
             r = self.gen.core.change(ChangeRequest(motion_id, plan.from_frame, float(req.guidance_scale),
                                                    str(req.style), blend_frames=int(round(blend / REFERENCE_FPS * 20.0))))
             if not r.success:
