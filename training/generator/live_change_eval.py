@@ -45,6 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     svc = GeneratorService.from_model_dir()
     if svc.not_trained:
         raise SystemExit(svc.not_trained)
+    from retarget_node.feasibility import FeasibilityChecker
+
+    checker = FeasibilityChecker()  # one MuJoCo model for every splice
     t0 = time.monotonic()
     rows, files = [], {}
     for content in CONTENTS:
@@ -63,9 +66,7 @@ def main(argv: list[str] | None = None) -> int:
                         raise SystemExit(c.message)
                     new = retarget(c.positions.astype(np.float64), 20.0, reference_id=f"{old.reference_id}-{l1:g}")
                     sp = splice_references(old, new, at, BLEND_FRAMES, reference_id=f"{new.reference_id}@{at}")
-                    from retarget_node.feasibility import FeasibilityChecker
-
-                    sp.feasibility = FeasibilityChecker().check(sp)
+                    sp.feasibility = checker.check(sp)
                     rep = splice_report(old, new, sp, at, sp.info["splice"]["blend_frames"])
                     key = sp.reference_id
                     for role, ref in (("spliced", sp), ("before", old), ("after", new)):

@@ -23,25 +23,14 @@ import numpy as np
 import pinocchio as pin
 
 from g1_robot.reference import G1Reference
+from styleg1_common.geometry import quat_mul, rot_z, wxyz_to_xyzw, xyzw_to_wxyz, yaw_from_xyzw
 
+from .filtering import smoothstep
 from .robot_model import G1Kinematics, g1_kinematics
 
 
 class SpliceError(ValueError):
     """The two references cannot be spliced at that frame (the message says why)."""
-
-
-def _yaw(quat_xyzw: np.ndarray) -> np.ndarray:
-    x, y, z, w = np.moveaxis(np.asarray(quat_xyzw, dtype=np.float64), -1, 0)
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of x y z w quaternions (broadcasting)."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], axis=-1)
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -56,11 +45,6 @@ def _slerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     wb = np.where(small, w, np.sin(w * theta) / np.where(small, 1.0, s))
     q = wa[:, None] * a + wb[:, None] * b
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
 
 
 def end_effectors(kin: G1Kinematics, pos: np.ndarray, quat: np.ndarray, joints: np.ndarray,
@@ -96,14 +80,13 @@ def splice_references(old: G1Reference, new: G1Reference, at: int, blend: int,
     kin = kin or g1_kinematics()
 
     # the new reference moved onto the old one at `at`: heading, then path
-    dyaw = float(_yaw(old.root_orientation[at]) - _yaw(new.root_orientation[at]))
-    c, s = np.cos(dyaw), np.sin(dyaw)
-    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    dyaw = float(yaw_from_xyzw(old.root_orientation[at]) - yaw_from_xyzw(new.root_orientation[at]))
+    Rz = rot_z(dyaw)
     pivot = new.root_position[at].copy()
     n_pos = (new.root_position - pivot) @ Rz.T + pivot
     n_pos[:, :2] += old.root_position[at, :2] - n_pos[at, :2]
-    qz = np.array([0.0, 0.0, np.sin(dyaw / 2.0), np.cos(dyaw / 2.0)])
-    n_quat = _quat_mul(np.broadcast_to(qz, new.root_orientation.shape), new.root_orientation)
+    qz = np.array([np.cos(dyaw / 2.0), 0.0, 0.0, np.sin(dyaw / 2.0)])  # w x y z
+    n_quat = wxyz_to_xyzw(quat_mul(qz, xyzw_to_wxyz(new.root_orientation)))
 
     T = T_new
     w = np.ones(T - at)
@@ -127,7 +110,7 @@ def splice_references(old: G1Reference, new: G1Reference, at: int, blend: int,
     fields["root_position"] = pos
     fields["root_orientation"] = np.concatenate([old.root_orientation[:at], q_tail])
     fields["joint_positions"] = joints
-    yaw_old = old.yaw_rate if old.yaw_rate is not None else np.gradient(np.unwrap(_yaw(old.root_orientation)),
+    yaw_old = old.yaw_rate if old.yaw_rate is not None else np.gradient(np.unwrap(yaw_from_xyzw(old.root_orientation)),
                                                                         1.0 / old.fps)
     fields["yaw_rate"] = np.concatenate([yaw_old[:at], d["yaw_rate"][at:]])
     mid = at + blend // 2

@@ -17,8 +17,8 @@ import threading
 from collections import deque
 from dataclasses import dataclass
 
-PREVIEW_S = 1.0          # tracker_node.reference.PREVIEW_HORIZON_S (the tracker checks the real one)
-CONTROL_DT_S = 0.02
+from g1_robot import CONTROL_PERIOD_S
+from tracker_node.reference import PREVIEW_HORIZON_S
 
 
 class ClockRate:
@@ -63,7 +63,7 @@ def plan_splice(status_frame: int, status_age_s: float, ref_fps: float, gen_fps:
             raise ValueError(f"{name} must be finite and >= 0, got {v}")
     lead = lead_s if lead_s > 0.0 else rate * expected_change_s * safety + 0.1
     now = status_frame / ref_fps + rate * status_age_s
-    t = now + PREVIEW_S + CONTROL_DT_S + lead
+    t = now + PREVIEW_HORIZON_S + CONTROL_PERIOD_S + lead
     splice = int(math.ceil(t * ref_fps)) + 1
     # the generator keeps the latent of the frames before the splice's time (one frame of margin)
     from_frame = max(1, int(math.floor(splice / ref_fps * gen_fps)) - 1)

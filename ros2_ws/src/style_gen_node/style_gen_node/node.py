@@ -40,6 +40,7 @@ from styleg1_ros.interfaces import TOPICS
 from styleg1_ros.params import declare_options, option
 from styleg1_ros.run import Spin, run_node
 
+from retarget_node.config import REFERENCE_FPS  # the G1 reference's rate: a splice counts its frames
 from styleg1_common.paths import data_root, repo_root
 from human_motion.skeleton import SMPL22_JOINT_NAMES
 from .live import ClockRate, plan_splice
@@ -128,7 +129,6 @@ class StyleGenNode(Node):
         return res
 
 
-REFERENCE_FPS = 30.0  # retarget_node.config.RetargetConfig.fps: the frames a splice is counted in
 RETRIES = 2           # a splice the tracker finds too late is planned once more with twice the lead
 
 

@@ -143,11 +143,12 @@ class _Motion:
 
 def crossfade(old: np.ndarray, new: np.ndarray, at: int, frames: int) -> np.ndarray:
     """``old`` before ``at``, a smoothstep cross-fade over ``frames``, then ``new`` (same shapes)."""
+    from retarget_node.filtering import smoothstep
+
     w = np.ones(len(new))
     w[:at] = 0.0
     if frames > 0:
-        x = np.arange(1, frames + 1) / (frames + 1)
-        w[at:at + frames] = (x * x * (3.0 - 2.0 * x))[:max(0, len(new) - at)]
+        w[at:at + frames] = smoothstep(np.arange(1, frames + 1) / (frames + 1))[:max(0, len(new) - at)]
     w = w.reshape(-1, *([1] * (np.ndim(new) - 1)))
     return ((1.0 - w) * np.asarray(old, dtype=np.float64) + w * np.asarray(new, dtype=np.float64)).astype(np.float32)
 
