@@ -128,14 +128,22 @@ def is_damping(cmd, kd: float = 8.0) -> bool:
     return bool(cmd.enable and np.all(cmd.kp == 0.0) and np.allclose(cmd.kd, kd))
 
 
+# Tests that are not about the link's freshness give the bridge 10 periods (100 ms) before a stale lowstate
+# damps: the test's publisher is a Python thread sharing its GIL with an rclpy executor, and on a loaded CI
+# machine a stand-up was once damped by a >30 ms gap of that thread (stop 25). The staleness test keeps the
+# deployed 3 periods.
+RELAXED_STALE_PERIODS = 10
+
+
 @pytest.fixture
-def hw(tmp_path):
+def hw(request, tmp_path):
+    stale_periods = getattr(request, "param", RELAXED_STALE_PERIODS)
     graph = Graph(tmp_path / "logs")
     client = GraphClient("fake_g1")
     robot = FakeG1(client)
     spec = python_module("g1_hw_bridge", "g1_hw_bridge.node",
                          *ros_params(mode="realtime", lowcmd_rate=RATE, stand_up_s=0.3,
-                                     stats_out=tmp_path / "hw_stats.json"))
+                                     stale_periods=stale_periods, stats_out=tmp_path / "hw_stats.json"))
     try:
         graph.start(spec)
         assert client.wait_until(lambda: robot.phase() is not None and len(robot.cmds) > 20, 20), \
@@ -158,7 +166,7 @@ def targets_publisher(client: GraphClient):
 
 def to_policy(client, robot) -> None:
     assert request(client, STAND_UP).success
-    assert client.wait_until(lambda: robot.phase() == "HOLD", 10), robot.phase()
+    assert client.wait_until(lambda: robot.phase() == "HOLD", 10), (robot.phase(), robot.latest("last_fault"))
     assert request(client, POLICY).success
 
 
@@ -227,6 +235,7 @@ def test_nan_and_out_of_limit_targets_are_never_sent(hw):
         assert request(client, DAMPING).success  # (already there: always accepted)
 
 
+@pytest.mark.parametrize("hw", [3], indirect=True)
 def test_stale_lowstate_damps_within_three_periods(hw):
     graph, client, robot = hw
     to_policy(client, robot)
@@ -291,7 +300,8 @@ def test_dry_run_commands_nothing(tmp_path):
     client.node.create_subscription(LowCmd, "lowcmd/dry_run", dry.append, TOPICS["lowcmd/dry_run"].qos())
     try:
         graph.start(python_module("g1_hw_bridge", "g1_hw_bridge.node",
-                                  *ros_params(mode="realtime", lowcmd_rate=RATE, stand_up_s=0.3, dry_run=True)))
+                                  *ros_params(mode="realtime", lowcmd_rate=RATE, stand_up_s=0.3, dry_run=True,
+                                             stale_periods=RELAXED_STALE_PERIODS)))
         assert client.wait_until(lambda: len(dry) > 20 and robot.phase() == "DAMPING", 20)
         assert request(client, STAND_UP).success
         assert client.wait_until(lambda: robot.phase() == "HOLD", 10), robot.phase()
