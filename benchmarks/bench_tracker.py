@@ -13,18 +13,28 @@ from tracker_node.policy import TrackerPolicy
 from tracker_node.reference import ReferenceBank
 
 
-def run(num_envs: int = 192, steps: int = 48) -> list[tuple[str, float, str]]:
+def run(num_envs: int = 192, steps: int = 48, rounds: int = 3) -> list[tuple[str, float, str]]:
     torch.set_num_threads(1)
     bank = ReferenceBank([synthetic_reference(6.0)])
-    env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=2))
-    policy = TrackerPolicy(env.pcfg)
-    ppo = PPO(policy, PPOConfig(steps_per_env=steps))
-    obs = env.observe()
-    ppo.collect(env, obs)  # warm-up
-    t0 = time.perf_counter()
-    batch, obs, _ = ppo.collect(env, obs)
-    t_collect = time.perf_counter() - t0
     n = num_envs * steps
+    # the training model (sparse constraint Jacobian) against the dense one it replaced (session 10), interleaved
+    # in this process: single timings on this shared machine spread by +-25 %
+    rates: dict[str, list[float]] = {"sparse": [], "auto": []}
+    runs = {}
+    for jac in rates:
+        env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=2, jacobian=jac))
+        ppo = PPO(TrackerPolicy(env.pcfg), PPOConfig(steps_per_env=steps))
+        obs = env.observe()
+        ppo.collect(env, obs)  # warm-up
+        runs[jac] = [env, ppo, obs]
+    for _ in range(rounds):
+        for jac, r in runs.items():
+            t0 = time.perf_counter()
+            batch, r[2], _ = r[1].collect(r[0], r[2])
+            rates[jac].append(n / (time.perf_counter() - t0))
+    env, ppo, obs = runs["sparse"]
+    policy = ppo.policy
+    t_collect = n / float(np.median(rates["sparse"]))
     # components, same sizes, same process
     targets = np.repeat(env.table.default_pose[None], num_envs, 0)
     t0 = time.perf_counter()
@@ -49,7 +59,11 @@ def run(num_envs: int = 192, steps: int = 48) -> list[tuple[str, float, str]]:
     t_upd = time.perf_counter() - t0
     total = t_collect
     return [
-        ("train_env_steps_per_s", n / t_collect, f"env-steps/s (PPO collection, {num_envs} envs, 2 physics threads)"),
+        ("train_env_steps_per_s", n / t_collect, f"env-steps/s (PPO collection, {num_envs} envs, 2 physics threads, "
+         f"median of {rounds})"),
+        ("train_env_steps_per_s_dense_jacobian", float(np.median(rates["auto"])),
+         "env-steps/s (the same with the dense Jacobian used until session 10, interleaved)"),
+        ("train_env_speedup_sparse_vs_dense", float(np.median(rates["sparse"]) / np.median(rates["auto"])), "x"),
         ("train_time_share_physics", t_phys / total, "of collection (MuJoCo batch step, 4x5 ms)"),
         ("train_time_share_obs_reward", max(t_env - t_phys, 0.0) / total, "of collection (observation, reward, resets)"),
         ("train_time_share_policy", t_pol / total, "of collection (actor + critic forward, sampling)"),

@@ -279,6 +279,53 @@ def test_batch_latency_holds_the_previous_targets():
     assert not np.array_equal(runs[1][1], ref_b.qpos[1])
 
 
+def test_batch_latency_is_the_substep_loop_exactly():
+    """A latency step of the batch is bit-identical to one MjData per simulation stepped substep by substep
+    with the old targets for `latency` substeps, then the new ones."""
+    import mujoco
+
+    from g1_sim_bridge.batch import BatchConfig, G1Batch
+
+    lat = np.array([0, 1, 2, 3, 4, 2, 0, 5])  # 5: more than a period, clipped to the 4 substeps
+    b = G1Batch(BatchConfig(nsim=len(lat), nthread=2))
+    b.reset()
+    old = np.repeat(b.table.default_pose[None], len(lat), 0)
+    new = old + np.linspace(0.0, 0.3, len(lat))[:, None]
+    b.step(old)
+    b.step(new, lat)
+    m, a = b.model, b.idx.actuator_ids
+    for i, late in enumerate(np.minimum(lat, b.substeps)):
+        d = mujoco.MjData(m)  # the batch's reset and first period, then the late one (warm starts included)
+        d.qpos[:] = b._standing_qpos
+        d.ctrl[a] = old[i]
+        mujoco.mj_forward(m, d)
+        for _ in range(b.substeps):
+            mujoco.mj_step(m, d)
+        for k in range(b.substeps):
+            if k == late:
+                d.ctrl[a] = new[i]
+            mujoco.mj_step(m, d)
+        assert np.array_equal(d.qpos, b.qpos[i]), f"simulation {i} (latency {late}) differs"
+
+
+def test_sparse_jacobian_is_the_same_physics():
+    """The training model's sparse constraint Jacobian changes the linear algebra, not the dynamics."""
+    from g1_robot.model import ModelConfig
+    from g1_sim_bridge.batch import BatchConfig, G1Batch
+
+    runs = []
+    for jac in ("dense", "sparse"):
+        b = G1Batch(BatchConfig(nsim=4, nthread=1, model=ModelConfig(timestep=0.005, foot="box",
+                                                                    visual_meshes=False, jacobian=jac)))
+        b.reset()
+        targets = np.repeat(b.table.default_pose[None], 4, 0)
+        targets[:, 3] += np.linspace(0.0, 0.4, 4)  # a knee bend per simulation: contacts change
+        for _ in range(25):  # 0.5 s
+            b.step(targets)
+        runs.append(b.qpos.copy())
+    assert np.abs(runs[0] - runs[1]).max() < 1e-9
+
+
 def test_evaluation_conditions_remove_exactly_what_is_named():
     from g1_sim_bridge.randomization import RandomizationRanges
     from training.tracker.evaluate import EvalConfig, conditions

@@ -32,6 +32,7 @@ class EnvConfig:
     nthread: int = 2
     physics_dt: float = 0.005
     foot: str = "box"
+    jacobian: str = "sparse"            # ModelConfig.jacobian: same physics, ~19 % cheaper at 200 Hz here
     max_episode_s: float = 10.0
     root_height_error: float = 0.25     # m, termination
     ee_height_error: float = 0.25       # m, termination (feet and hands)
@@ -55,7 +56,8 @@ class TrackingEnv:
         self.n = cfg.num_envs
         self.sim = G1Batch(BatchConfig(nsim=cfg.num_envs, nthread=cfg.nthread, control_period=self.pcfg.control_dt,
                                        model=ModelConfig(timestep=cfg.physics_dt, foot=cfg.foot,  # type: ignore[arg-type]
-                                                         gain_set=self.pcfg.gain_set, visual_meshes=False)))
+                                                         gain_set=self.pcfg.gain_set, visual_meshes=False,
+                                                         jacobian=cfg.jacobian)))
         m = self.sim.model
         self.xpos = self.sim.batch.bind("xpos")
         self.ee_ids = np.array([m.body(b).id for b in END_EFFECTOR_BODIES[:4]])  # feet + hands

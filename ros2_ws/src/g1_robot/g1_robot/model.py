@@ -16,6 +16,9 @@ import numpy as np
 from g1_robot import FOOT_BODIES, JOINT_NAMES, mjcf_path, robot_table
 
 FootModel = Literal["capsules", "box"]
+Jacobian = Literal["auto", "dense", "sparse"]
+_JACOBIAN = {"auto": mujoco.mjtJacobian.mjJAC_AUTO, "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+             "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
 
 FLOOR_GEOM = "floor"
 # Bounding box of the seven foot capsules of the MJCF (foot frame): centre and half sizes, metres.
@@ -35,6 +38,11 @@ class ModelConfig:
     solver_iterations: int = 10
     ls_iterations: int = 20
     visual_meshes: bool = True       # False drops the STL visuals (faster compile, nothing to render)
+    # The constraint Jacobian's storage: the same equations, another linear algebra. "auto" picks dense for
+    # the G1's 35 dofs; sparse makes the 200 Hz box-foot training step ~19 % cheaper (nefc ~45) and the 1 kHz
+    # capsule step ~8 % (nefc ~140), with trajectories equal to 1e-14 after 100 steps (round-off, then the
+    # chaos of contacts). The bridge and evaluation keep "auto" so their figures stay comparable.
+    jacobian: Jacobian = "auto"
 
 
 def actuator_name(joint: str) -> str:
@@ -49,6 +57,7 @@ def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
     spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
     spec.option.iterations = cfg.solver_iterations
     spec.option.ls_iterations = cfg.ls_iterations
+    spec.option.jacobian = _JACOBIAN[cfg.jacobian]
 
     # Ground plane and light.
     spec.worldbody.add_geom(

@@ -22,7 +22,7 @@ class BatchConfig:
     nsim: int = 64
     nthread: int = 2
     control_period: float = CONTROL_PERIOD_S
-    model: ModelConfig = ModelConfig(timestep=0.005, foot="box", visual_meshes=False)
+    model: ModelConfig = ModelConfig(timestep=0.005, foot="box", visual_meshes=False, jacobian="sparse")
 
 
 class G1Batch:
@@ -63,6 +63,9 @@ class G1Batch:
             self.ctrl[:, a] = joint_targets
             self.batch.step(nstep=self.substeps)
             return
+        # every simulation steps substep by substep until the largest latency. Tried (session 10): one latency
+        # group at a time, each loaded twice per period: bit-identical, but 5-14 % slower at 192 simulations
+        # (calls on subsets balance worse over the thread pool than whole-batch substeps cost in loads).
         lat = np.minimum(np.asarray(latency_steps, dtype=np.int64), self.substeps)
         late = int(lat.max())
         for k in range(late):
