@@ -234,6 +234,55 @@ def test_content_clusters_from_root_path_and_arm_energy(ref):
     assert cluster_features(wave)["arm_energy_share"] == pytest.approx(1.0)
 
 
+def test_clusters_over_every_content_by_label_then_by_motion(ref):
+    """Content clusters (walk / run / gesture) come from the data's labels; an unlabelled reference is placed by
+    its motion; the expert set decides which scheme evaluation and DAgger use."""
+    from dataclasses import replace as dc_replace
+
+    from training.tracker.clusters import CONTENT_CLUSTERS, cluster_for_experts, content_cluster, content_label
+    from training.tracker.evaluate import content_table, per_content
+
+    assert content_label("ref-dataset-1_raise-up-both-hands_angry_001") == "raise-up-both-hands"
+    assert content_label("gen-dataset-2_walk-turn-left_active_002-proud-g0.5-1") == "walk-turn-left"
+    assert content_label("synthetic-walk") == ""
+    assert sum(len(v) for v in CONTENT_CLUSTERS.values()) == len({c for v in CONTENT_CLUSTERS.values() for c in v})
+    T = ref.num_frames
+    t = np.arange(T) / ref.fps
+    legs = np.zeros_like(ref.joint_velocities)
+    legs[:, :12] = 1.0
+    moving = dc_replace(ref, root_position=np.stack([0.8 * t, 0 * t, ref.root_position[:, 2]], -1),
+                        joint_velocities=legs)
+    for rid, want in (("ref-dataset-2_dash_active_001", "run"), ("ref-dataset-1_bow_old_001", "gesture"),
+                      ("ref-dataset-1_walk-back_proud_001", "walk")):
+        assert content_cluster(dc_replace(moving, reference_id=rid)) == want, rid
+    # no label: by the motion (0.8 m/s walk, 2.4 m/s run, in place)
+    assert content_cluster(dc_replace(moving, reference_id="x")) == "walk"
+    fast = dc_replace(moving, reference_id="x", root_position=np.stack([2.4 * t, 0 * t, ref.root_position[:, 2]], -1))
+    assert content_cluster(fast) == "run"
+    still = dc_replace(moving, reference_id="x", root_position=np.repeat(ref.root_position[:1], T, 0))
+    assert content_cluster(still) == "gesture"
+    bow = dc_replace(moving, reference_id="ref-dataset-1_bow_old_001")
+    assert cluster_for_experts(bow, {"walk": 0, "gesture": 0, "run": 0}) == "gesture"
+    assert cluster_for_experts(bow, {"straight": 0, "turning": 0}) == "straight"  # the walking-only experts
+    rows = [{"reference": "ref-dataset-1_bow_old_001", "success": s, "tracking_error": 0.02} for s in (True, False)]
+    rows.append({"reference": "ref-dataset-2_run_active_003", "success": True, "tracking_error": 0.04})
+    per = per_content(rows)
+    assert per["bow"] == {"cluster": "gesture", "rollouts": 2, "references": 1, "success_rate": 0.5,
+                          "tracking_error": pytest.approx(0.02)}
+    assert per["run"]["success_rate"] == 1.0
+    assert content_table(per).splitlines()[2].startswith("| bow | gesture | 1 | 2 | 50.0 %")
+
+
+def test_a_resumed_run_drops_the_curve_rows_it_runs_again(tmp_path):
+    from training.tracker.train import truncate_curves
+
+    csv = tmp_path / "curves.csv"
+    csv.write_text("iteration,samples\n" + "".join(f"{i},{100 * i}\n" for i in range(1, 26)))
+    assert truncate_curves(csv, 20) == 5
+    assert csv.read_text().splitlines()[-1] == "20,2000" and len(csv.read_text().splitlines()) == 21
+    assert truncate_curves(csv, 20) == 0 and truncate_curves(tmp_path / "none.csv", 3) == 0
+
+
 def test_env_randomises_as_the_bridge_does(ref):
     """The training env draws from the bridge's own ranges: latency, joint friction, inertia, sensor noise."""
     from g1_sim_bridge.randomization import RandomizationRanges
@@ -340,3 +389,23 @@ def test_evaluation_conditions_remove_exactly_what_is_named():
     assert sim_cfg.model.timestep == 0.005 and sim_cfg.model.foot == "box"
     with pytest.raises(ValueError, match="unknown"):
         conditions(["gravity"])
+
+
+def test_stylized_references_of_another_generator_are_made_again(tmp_path):
+    """The manifest records which generator made the references; a changed checkpoint makes them stale."""
+    from training.tracker.stylized_refs import generator_fingerprint, load_manifest, save_manifest
+
+    gen = tmp_path / "generator"
+    gen.mkdir()
+    for name in ("vae.pt", "style_encoder.pt", "denoiser.pt"):
+        (gen / name).write_bytes(name.encode())
+    fp = generator_fingerprint(gen)
+    out = tmp_path / "refs"
+    out.mkdir()
+    (out / "gen-a.npz").write_bytes(b"x")
+    save_manifest(out, fp, gen, {"gen-a": {"guidance": 1.0}})
+    assert load_manifest(out, fp) == {"gen-a": {"guidance": 1.0}} and (out / "gen-a.npz").is_file()
+    (gen / "denoiser.pt").write_bytes(b"retrained")
+    fp2 = generator_fingerprint(gen)
+    assert fp2 != fp
+    assert load_manifest(out, fp2) == {} and not (out / "gen-a.npz").exists()

@@ -6,10 +6,10 @@ import signal
 import threading
 import time
 
-import numpy as np
 import pytest
 
 from styleg1_bringup.client import GraphClient
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
 from styleg1_bringup.graph import Graph, python_module
 from styleg1_ros.params import ros_params
 from training.tracker.synthetic import synthetic_reference
@@ -213,7 +213,7 @@ def test_offline_evaluation_runs_the_trial_as_the_deployed_path_does(tmp_path, s
     ref = g1.checked()
     f = tmp_path / "ref.npz"
     g1.save(f)
-    policy = "models/tracker/walk_generalist/policy.pt"
+    policy = DEPLOYED_TRACKER_POLICY
     TE._init_worker(policy)
     off = TE.rollout(str(f), 0, TE.EvalConfig(push_velocity=0.0, randomize=False))
     with Graph(tmp_path / "logs") as g:

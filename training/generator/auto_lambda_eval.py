@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
+
 
 def main(argv=None) -> int:
     import torch
@@ -43,7 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--fixed", type=float, nargs="*", default=[0.5, 0.75])
     ap.add_argument("--max-lambda", type=float, default=1.0)
     ap.add_argument("--min-success", type=float, default=0.95)
-    ap.add_argument("--policy", type=Path, default=Path("models/tracker/walk_generalist/policy.pt"))
+    ap.add_argument("--policy", type=Path, default=Path(DEPLOYED_TRACKER_POLICY))
     ap.add_argument("--eval-net", type=Path, default=Path("models/eval/motion_eval_net.pt"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
 from .protocol import WALKING, select_actions
 
 # paper table 2 (16 actions x 256 rollouts; Sim. SR on the robot-oriented protocol)
@@ -128,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rollouts", type=int, default=64)
     ap.add_argument("--frames", type=int, default=80)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--policy", type=Path, default=Path("models/tracker/walk_generalist/policy.pt"))
+    ap.add_argument("--policy", type=Path, default=Path(DEPLOYED_TRACKER_POLICY))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--cache", type=Path, default=Path("runs/compare_eval"))

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
 from .protocol import WALKING, Action, generate_set, sampler_of, select_actions
 from .scores import kinematic_scores, paired, recognition_scores
 
@@ -157,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data", default=None)
     ap.add_argument("--sim-rollouts", type=int, default=0, help="tracker rollouts per walking-type motion (0: no SR)")
-    ap.add_argument("--policy", type=Path, default=Path("models/tracker/walk_generalist/policy.pt"))
+    ap.add_argument("--policy", type=Path, default=Path(DEPLOYED_TRACKER_POLICY))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("runs/eval_generator"))

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
+
 CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "walk-left", "walk-right")
 STYLES = ("proud", "elderly", "exhausted", "happy")
 CHANGES = ((0.5, 1.0), (1.0, 0.0))
@@ -35,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rollouts", type=int, default=8)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--policy", type=Path, default=Path("models/tracker/walk_generalist/policy.pt"))
+    ap.add_argument("--policy", type=Path, default=Path(DEPLOYED_TRACKER_POLICY))
     ap.add_argument("--out", type=Path, default=Path("reports/evaluation/live_change.json"))
     ap.add_argument("--work", type=Path, default=Path("runs/live_change_eval"))
     a = ap.parse_args(argv)

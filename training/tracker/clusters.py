@@ -7,9 +7,17 @@ placed by its root path and its arm energy:
 - circle: the heading keeps turning one way over most of the clip (total turn beyond `circle_turn_deg`);
 - turning: the heading changes by more than `turn_deg` overall or in any 2 s window;
 - straight: the rest.
+
+Cluster-and-distill over every content the library offers (session 10) clusters by the data's content
+labels instead (`CONTENT_CLUSTERS`): walking of every direction and turn, running / dashing, and the
+gestures performed in place. The labels are what a user asks for, and the three groups differ in what the
+legs do (cyclic stepping, flight phases, stance), which is what an expert specialises in. A reference
+without a known label (a generated one whose name lost it) falls back to its motion: in place or
+arm-dominated -> gesture, mean root speed beyond `run_speed` -> run, else walk.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +27,14 @@ from g1_robot.reference import G1Reference
 from styleg1_common.geometry import yaw_from_xyzw
 
 CLUSTERS = ("straight", "turning", "circle", "upper_body")
+CONTENT_CLUSTERS: dict[str, tuple[str, ...]] = {
+    "walk": ("walk", "walk-turn-left", "walk-turn-right", "walk-back", "walk-left", "walk-right"),
+    "run": ("run", "dash"),
+    "gesture": ("bow", "bye", "byebye", "call", "guide", "punch", "raise-up-both-hands", "respond", "slash",
+                "wave-both-hands"),
+}
+CONTENT_TO_CLUSTER = {c: k for k, cs in CONTENT_CLUSTERS.items() for c in cs}
+_LABEL = re.compile(r"dataset-\d_([a-z-]+?)_")
 _ARM = np.array([i for i, n in enumerate(JOINT_NAMES) if any(k in n for k in ("shoulder", "elbow", "wrist"))])
 
 
@@ -60,3 +76,28 @@ def cluster_table(refs: list[G1Reference], rules: ClusterRules = ClusterRules())
     for r in refs:
         out[assign_cluster(r, rules)].append(r.reference_id)
     return out
+
+
+def content_label(reference_id: str) -> str:
+    """The data's content label inside a reference id (``ref-dataset-2_walk-back_proud_003``, generated
+    ``gen-dataset-2_run_active_001-...``), or "" when it has none."""
+    m = _LABEL.search(reference_id)
+    return m.group(1) if m else ""
+
+
+def content_cluster(ref: G1Reference, rules: ClusterRules = ClusterRules(), run_speed: float = 1.6) -> str:
+    """``walk`` / ``run`` / ``gesture`` by the content label, else by the motion (module docstring)."""
+    c = CONTENT_TO_CLUSTER.get(content_label(ref.reference_id))
+    if c is not None:
+        return c
+    f = cluster_features(ref, rules)
+    if f["arm_energy_share"] > rules.arm_energy_share or f["mean_speed_m_s"] < rules.min_travel_speed:
+        return "gesture"
+    return "run" if f["mean_speed_m_s"] > run_speed else "walk"
+
+
+def cluster_for_experts(ref: G1Reference, experts) -> str:
+    """The cluster of ``ref`` in the scheme the expert set was trained on: content clusters when every expert
+    is named after one, else the motion clusters of the walking-only experts (straight / turning / ...)."""
+    names = set(experts)
+    return content_cluster(ref) if names and names <= set(CONTENT_CLUSTERS) else assign_cluster(ref)

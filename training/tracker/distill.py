@@ -28,9 +28,9 @@ import numpy as np
 import torch
 
 from training import distributed
-from training.tracker.clusters import assign_cluster
+from training.tracker.clusters import cluster_for_experts
 from training.tracker.env import EnvConfig, TrackingEnv
-from training.tracker.train import load_references, plot_panels
+from training.tracker.train import load_references, plot_panels, truncate_curves
 from tracker_node.policy import TrackerPolicy, load_policy, save_policy
 from tracker_node.reference import ReferenceBank
 
@@ -60,7 +60,7 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
     torch.set_num_threads(1)
-    clusters = [assign_cluster(r) for r in refs]
+    clusters = [cluster_for_experts(r, experts) for r in refs]
     keep = [i for i, c in enumerate(clusters) if c in experts]
     if len(keep) < len(refs):
         log(f"[distill] {len(refs) - len(keep)} references of clusters without an expert left out")
@@ -80,6 +80,8 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         student.load_state_dict(ck["policy"])
         opt.load_state_dict(ck["optimizer"])
         it0, samples = int(ck["iteration"]), int(ck["samples"])
+        if d.is_main:
+            truncate_curves(out / "curves.csv", it0)
         log(f"[distill] resumed from {ck_path} at iteration {it0}")
     elif init is not None:
         blob = torch.load(init, weights_only=True)

@@ -86,15 +86,17 @@ def _init_worker(policy_path: str | None, sim_cfg=None, ranges=None) -> None:
 
 
 # a cluster without an expert (the data has no circle walks) is tracked by the nearest one
-_FALLBACK = {"circle": "turning", "turning": "straight", "upper_body": "straight", "straight": "turning"}
+_FALLBACK = {"circle": "turning", "turning": "straight", "upper_body": "straight", "straight": "turning",
+             "run": "walk", "gesture": "walk", "walk": "run"}
 
 
 def controller_for(ref):
     if "experts" not in _WORKER:
         return _WORKER["controller"]
-    from training.tracker.clusters import assign_cluster
+    from training.tracker.clusters import cluster_for_experts
 
-    ex, c = _WORKER["experts"], assign_cluster(ref)
+    ex = _WORKER["experts"]
+    c = cluster_for_experts(ref, ex)
     for _ in range(len(_FALLBACK)):
         if c in ex:
             return ex[c]
@@ -128,6 +130,32 @@ def policy_fingerprint(policy: Path | None) -> str:
     return h.hexdigest()[:16]
 
 
+def per_content(results: list[dict]) -> dict[str, dict]:
+    """Success, tracking error and counts per content label (and per content cluster) of the rollouts."""
+    from training.tracker.clusters import CONTENT_TO_CLUSTER, content_label
+
+    groups: dict[str, list[dict]] = {}
+    for r in results:
+        c = content_label(r["reference"]) or "unlabelled"
+        groups.setdefault(c, []).append(r)
+    out = {}
+    for c, rs in sorted(groups.items()):
+        out[c] = {"cluster": CONTENT_TO_CLUSTER.get(c, ""), "rollouts": len(rs),
+                  "references": len({r["reference"] for r in rs}),
+                  "success_rate": float(np.mean([r["success"] for r in rs])),
+                  "tracking_error": float(np.mean([r["tracking_error"] for r in rs]))}
+    return out
+
+
+def content_table(per: dict[str, dict]) -> str:
+    """The per-content rows as a markdown table, worst first."""
+    lines = ["| content | cluster | references | rollouts | success | tracking error |", "| --- | --- | --- | --- | --- | --- |"]
+    for c, v in sorted(per.items(), key=lambda kv: kv[1]["success_rate"]):
+        lines.append(f"| {c} | {v['cluster']} | {v['references']} | {v['rollouts']} | {100 * v['success_rate']:.1f} % "
+                     f"| {v['tracking_error']:.4f} |")
+    return "\n".join(lines)
+
+
 def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int = 2, seed: int = 0,
              without: list[str] | tuple[str, ...] = (), training_physics: bool = False) -> dict:
     cfg, sim_cfg, ranges = conditions(without, training_physics)
@@ -148,7 +176,7 @@ def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int 
     for r in results:
         reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
     return {"sim_success_rate": sr, "tracking_error": err, "rollouts": len(results), "references": len(refs),
-            "reasons": reasons, "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
+            "reasons": reasons, "per_content": per_content(results), "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
             "policy_sha": policy_fingerprint(policy), "without": list(without),
             "training_physics": training_physics, "results": results}
 
@@ -193,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"sim_success_rate: {out['sim_success_rate']:.4f} ({out['rollouts']} rollouts on {out['references']} references)")
     print(f"tracking_error: {out['tracking_error']:.4f} (mean normalised joint deviation)")
     print(f"reasons: {out['reasons']}")
+    print(content_table(out["per_content"]))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=2))

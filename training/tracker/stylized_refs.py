@@ -3,11 +3,14 @@ data and generated stylized trajectories").
 
     python -m training.tracker.stylized_refs --out .cache/references_stylized --per-clip 1
 
-For every walking-type clip of the training split (the contents the walking tracker trains on), ``--per-clip``
-times: an exemplar of another style drawn from the training split, a guidance scale drawn from ``--guidance``,
-the shipped generator (``models/generator``), then the same retargeter as the node (``retarget_node.core``).
-Infeasible results are skipped and counted. Deterministic in ``--seed``; existing files are kept, so an
-interrupted run continues. Writes ``<out>/manifest.json`` (content clip, exemplar, style, lambda per file).
+For every clip of the training split whose content has a tracker cluster (``--contents``, default every
+content of `training.tracker.clusters.CONTENT_CLUSTERS`), ``--per-clip`` times: an exemplar of another style
+drawn from the training split, a guidance scale drawn from ``--guidance``, the shipped generator
+(``models/generator``), then the same retargeter as the node (``retarget_node.core``). Infeasible results are
+skipped and counted. Deterministic in ``--seed``; existing files are kept, so an interrupted run continues.
+Writes ``<out>/manifest.json``: the generator that made the references (a hash of its checkpoints) and the
+content clip, exemplar, style and lambda per file. References of another generator are stale: they are
+deleted and made again by the shipped one (the tracker must train on what the node will serve).
 """
 from __future__ import annotations
 
@@ -18,7 +21,39 @@ from pathlib import Path
 
 import numpy as np
 
-WALKING = ("walk", "walk-turn-left", "walk-turn-right", "walk-left", "walk-right", "walk-back")
+GENERATOR_FILES = ("vae.pt", "style_encoder.pt", "denoiser.pt")
+
+
+def generator_fingerprint(model_dir: Path) -> str:
+    """Hash of the checkpoints that decide what the generator makes (the library only indexes exemplars)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in GENERATOR_FILES:
+        f = Path(model_dir) / name
+        h.update(name.encode())
+        h.update(f.read_bytes() if f.is_file() else b"missing")
+    return h.hexdigest()[:16]
+
+
+def load_manifest(out: Path, generator: str) -> dict:
+    """The manifest's references if the same generator made them; otherwise the stale files are removed."""
+    path = out / "manifest.json"
+    blob = json.loads(path.read_text()) if path.is_file() else {}
+    refs = blob.get("references", {}) if isinstance(blob.get("references"), dict) else {}
+    if blob and blob.get("generator") != generator:
+        stale = sorted(out.glob("gen-*.npz"))
+        for f in stale:
+            f.unlink()
+        print(f"[stylized_refs] {len(stale)} references of generator {blob.get('generator', 'unrecorded')} are "
+              f"stale (shipped: {generator}): made again")
+        refs = {}
+    return refs
+
+
+def save_manifest(out: Path, generator: str, model_dir: Path, refs: dict) -> None:
+    (out / "manifest.json").write_text(json.dumps({"generator": generator, "model_dir": str(model_dir),
+                                                   "references": refs}, indent=1))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", default=None)
     ap.add_argument("--split", default="train")
     ap.add_argument("--per-clip", type=int, default=1)
+    ap.add_argument("--contents", nargs="*", default=None,
+                    help="content labels (default: every content with a tracker cluster)")
     ap.add_argument("--guidance", type=float, nargs="+", default=[0.5, 0.75, 1.0])
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--max-frames", type=int, default=200)
@@ -40,17 +77,19 @@ def main(argv: list[str] | None = None) -> int:
     from style_gen_node.pipeline import GeneratorBundle
     from training.generator import common as C
     from retarget_node.core import retarget_generated
+    from training.tracker.clusters import CONTENT_TO_CLUSTER
 
     torch.set_num_threads(a.threads)
     a.out.mkdir(parents=True, exist_ok=True)
     index = C.load_index(a.data, 0)
     bundle = GeneratorBundle.load(a.model_dir)
-    clips = [c for c in index.clips(a.split) if c.content in WALKING and index.data(c).features.shape[0] >= 60]
+    contents = set(a.contents) if a.contents else set(CONTENT_TO_CLUSTER)
+    clips = [c for c in index.clips(a.split) if c.content in contents and index.data(c).features.shape[0] >= 60]
     clips = clips[:a.max_clips] if a.max_clips else clips
     pool = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60]
     rng = np.random.default_rng(a.seed)
-    manifest_path = a.out / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
+    generator = generator_fingerprint(a.model_dir)
+    manifest = load_manifest(a.out, generator)
     made = kept = infeasible = 0
     t0 = time.monotonic()
     for ci, c in enumerate(clips):
@@ -78,8 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         if (ci + 1) % 20 == 0 or ci + 1 == len(clips):
             print(f"[stylized_refs] {ci + 1}/{len(clips)} clips: {made} new, {kept} kept, {infeasible} infeasible "
                   f"({time.monotonic() - t0:.0f} s)", flush=True)
-            manifest_path.write_text(json.dumps(manifest, indent=1))
-    manifest_path.write_text(json.dumps(manifest, indent=1))
+            save_manifest(a.out, generator, a.model_dir, manifest)
+    save_manifest(a.out, generator, a.model_dir, manifest)
     print(f"[stylized_refs] done: {made} new, {kept} kept, {infeasible} infeasible -> {a.out}")
     return 0
 

@@ -69,6 +69,20 @@ def load_references(paths: list[Path], names: list[str] | None = None, skip_infe
     return refs, skipped
 
 
+def truncate_curves(csv_path: Path, iteration: int) -> int:
+    """Drop the rows after ``iteration`` (the checkpoint a run resumes from): a run ended between two saves
+    logged iterations it will run again. Returns how many rows were dropped."""
+    if not csv_path.is_file():
+        return 0
+    lines = csv_path.read_text().splitlines(keepends=True)
+    if not lines:
+        return 0
+    keep = [lines[0]] + [ln for ln in lines[1:] if ln.strip() and int(float(ln.split(",", 1)[0])) <= iteration]
+    if len(keep) < len(lines):
+        csv_path.write_text("".join(keep))
+    return len(lines) - len(keep)
+
+
 def device_default() -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
@@ -134,7 +148,9 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         for i, fc in enumerate(ck.get("fail_counts", [])):
             if i < len(env.fail_counts) and len(fc) == len(env.fail_counts[i]):
                 env.fail_counts[i] = np.asarray(fc, dtype=np.float64)
-        log(f"[tracker] resumed from {ck_path} at iteration {start_iter} ({samples / 1e6:.2f} M samples)")
+        dropped = truncate_curves(out / "curves.csv", start_iter) if main_rank else 0
+        log(f"[tracker] resumed from {ck_path} at iteration {start_iter} ({samples / 1e6:.2f} M samples)"
+            + (f"; {dropped} curve rows after it dropped" if dropped else ""))
     elif init is not None:
         # warm start (an expert or a variant fine-tuned from another run's policy): weights, normaliser and
         # that run's adaptive learning rate; iterations and samples count from zero in this run

@@ -26,7 +26,7 @@ from human_motion import bvh as B
 from human_motion import features as F
 from human_motion.dataset import FPS
 from human_motion.parts import PARTS, compose
-from styleg1_common.paths import data_root, repo_root
+from styleg1_common.paths import data_root, deployed_tracker_policy, repo_root
 
 from .blend import blend_embeddings, is_blend, parse_blend
 from .pipeline import PRODUCT_SAMPLER, TRAIN_COMMANDS, GeneratorBundle, NotTrained, Sampler
@@ -45,7 +45,7 @@ class ServiceConfig:
     # 10-step schedule); a request's steps = 0 takes the sampler's
     sampler: Sampler = PRODUCT_SAMPLER
     # auto lambda (intensity.py): the tracking policy whose success is predicted, and its rollouts per candidate
-    tracker_policy: Path | None = field(default_factory=lambda: repo_root() / "models/tracker/walk_generalist/policy.pt")
+    tracker_policy: Path | None = field(default_factory=deployed_tracker_policy)
     predictor_rollouts: int = 4
     min_content_s: float = 1.0
     min_style_s: float = 1.0

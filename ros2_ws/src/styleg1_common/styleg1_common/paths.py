@@ -17,6 +17,15 @@ def repo_root() -> Path:
     raise FileNotFoundError("cannot locate the StyleG1 checkout; set STYLEG1_ROOT")
 
 
+# The tracking policy the graph deploys (tracker_node's default, auto lambda's predictor, the evaluations): one
+# place, so that shipping a better policy is a one-line change.
+DEPLOYED_TRACKER_POLICY = "models/tracker/walk_generalist/policy.pt"
+
+
+def deployed_tracker_policy() -> Path:
+    return repo_root() / DEPLOYED_TRACKER_POLICY
+
+
 def data_root() -> Path:
     """The motion-capture data: ``STYLEG1_DATA`` if set, else ``../shared/data`` beside the repository."""
     env = os.environ.get("STYLEG1_DATA")

@@ -27,7 +27,7 @@ from builtin_interfaces.msg import Time
 
 from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES
 from g1_robot.reference import G1Reference
-from styleg1_common.paths import repo_root
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY, deployed_tracker_policy
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import REFERENCE_PREFIX, reference_from_msg, robot_description_msg, tf_message
 from styleg1_ros.params import declare_options, option
@@ -36,7 +36,6 @@ from styleg1_ros.run import Spin, run_node
 from tracker_node.controller import Command, Mode, TrackingController
 from tracker_node.latency import LatencyStats
 
-DEFAULT_POLICY = "models/tracker/walk_generalist/policy.pt"
 
 
 class Trial:
@@ -58,7 +57,7 @@ class Trial:
 class TrackerOptions:
     """The tracker's ROS parameters (``--ros-args -p name:=value`` or ``--params-file``)."""
 
-    policy: Path | None = option(None, f"policy checkpoint (default {DEFAULT_POLICY})")
+    policy: Path | None = option(None, f"policy checkpoint (default {DEPLOYED_TRACKER_POLICY})")
     controller: str = option("auto", "policy: the checkpoint; pd: PD playback of the reference (baseline); auto: "
                              "the policy if its checkpoint exists", choices=("auto", "policy", "pd"))
     mode: str = option("lockstep", "the bridge's clock mode: sets the QoS of /g1/state and /g1/joint_targets",
@@ -86,7 +85,7 @@ class TrackerNode(Node):
     def __init__(self):
         super().__init__("tracker_node")
         args = self.args = declare_options(self, TrackerOptions)
-        path = args.policy if args.policy else repo_root() / DEFAULT_POLICY
+        path = args.policy if args.policy else deployed_tracker_policy()
         use = None if args.controller == "pd" else (path if Path(path).is_file() else None)
         if args.controller == "policy" and use is None:
             raise SystemExit(f"controller:=policy: no checkpoint at {path}")
