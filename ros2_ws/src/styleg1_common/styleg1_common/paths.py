@@ -19,7 +19,7 @@ def repo_root() -> Path:
 
 # The tracking policy the graph deploys (tracker_node's default, auto lambda's predictor, the evaluations): one
 # place, so that shipping a better policy is a one-line change.
-DEPLOYED_TRACKER_POLICY = "models/tracker/walk_generalist/policy.pt"
+DEPLOYED_TRACKER_POLICY = "models/tracker/content_generalist/policy.pt"
 
 
 def deployed_tracker_policy() -> Path:
