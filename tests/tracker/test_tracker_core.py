@@ -277,9 +277,9 @@ def test_a_resumed_run_drops_the_curve_rows_it_runs_again(tmp_path):
     from training.tracker.train import truncate_curves
 
     csv = tmp_path / "curves.csv"
-    csv.write_text("iteration,samples\n" + "".join(f"{i},{100 * i}\n" for i in range(1, 26)))
+    csv.write_bytes(b"iteration,samples\r\n" + b"".join(f"{i},{100 * i}\r\n".encode() for i in range(1, 26)))
     assert truncate_curves(csv, 20) == 5
-    assert csv.read_text().splitlines()[-1] == "20,2000" and len(csv.read_text().splitlines()) == 21
+    assert csv.read_bytes().endswith(b"19,1900\r\n20,2000\r\n") and len(csv.read_text().splitlines()) == 21
     assert truncate_curves(csv, 20) == 0 and truncate_curves(tmp_path / "none.csv", 3) == 0
 
 

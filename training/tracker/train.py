@@ -74,12 +74,14 @@ def truncate_curves(csv_path: Path, iteration: int) -> int:
     logged iterations it will run again. Returns how many rows were dropped."""
     if not csv_path.is_file():
         return 0
-    lines = csv_path.read_text().splitlines(keepends=True)
+    with open(csv_path, newline="") as fh:  # the csv module's \r\n line ends stay as they are
+        lines = fh.read().splitlines(keepends=True)
     if not lines:
         return 0
     keep = [lines[0]] + [ln for ln in lines[1:] if ln.strip() and int(float(ln.split(",", 1)[0])) <= iteration]
     if len(keep) < len(lines):
-        csv_path.write_text("".join(keep))
+        with open(csv_path, "w", newline="") as fh:
+            fh.write("".join(keep))
     return len(lines) - len(keep)
 
 
