@@ -78,28 +78,25 @@ distill-tracker: stylized-refs
 # cluster-and-distill over every content (training.tracker.clusters.CONTENT_CLUSTERS, by the data's labels):
 # walk = the walk generalist itself (content_experts/walk/policy.pt links to it), one PPO expert each for run
 # and gesture warm-started from it, then DAgger from the three into one generalist on real + generated references
-RUN_CONTENTS := run dash
-GESTURE_CONTENTS := bow bye byebye call guide punch raise-up-both-hands respond slash wave-both-hands
-ALL_CONTENTS := $(WALK_CONTENTS) $(RUN_CONTENTS) $(GESTURE_CONTENTS)
 CONTENT_ITERS ?= 1500
 CONTENT_TRAIN = python -m training.tracker.train --refs .cache/references --split models/eval/split.json:train \
 	--num-envs 192 --save-every 20 --threads 1 --iters $(CONTENT_ITERS) --init $(TRACKER_INIT)
 
 train-content-experts: references
-	@$(ENV) && $(CONTENT_TRAIN) --contents $(RUN_CONTENTS) --out models/tracker/content_experts/run && \
-		$(CONTENT_TRAIN) --contents $(GESTURE_CONTENTS) --out models/tracker/content_experts/gesture
+	@$(ENV) && $(CONTENT_TRAIN) --content-cluster run --out models/tracker/content_experts/run && \
+		$(CONTENT_TRAIN) --content-cluster gesture --out models/tracker/content_experts/gesture
 
+# no --contents: every feasible reference (the clusters cover every content the filter keeps)
 distill-content: stylized-refs
 	@$(ENV) && python -m training.tracker.distill --experts models/tracker/content_experts --refs .cache/references \
-		--split models/eval/split.json:train --contents $(ALL_CONTENTS) --extra-refs .cache/references_stylized \
+		--split models/eval/split.json:train --extra-refs .cache/references_stylized \
 		--init $(TRACKER_INIT) --out models/tracker/content_generalist --iters $(TRACKER_ITERS)
 
 # the held-out test split of every content, per-content table; TRACKER_POLICY a policy.pt or an experts folder
 TRACKER_POLICY ?= models/tracker/content_generalist/policy.pt
 evaluate-tracker-contents: references
 	@$(ENV) && python -m training.tracker.evaluate --policy $(TRACKER_POLICY) --refs .cache/references \
-		--split models/eval/split.json:test --contents $(ALL_CONTENTS) --rollouts $(TRACKER_ROLLOUTS) \
-		--out runs/tracker_eval_contents.json
+		--split models/eval/split.json:test --rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval_contents.json
 
 evaluate-tracker: setup
 	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/walk_generalist/policy.pt --refs .cache/references \

@@ -225,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--names", nargs="*", default=None, help="only references whose file name contains one of these")
     ap.add_argument("--split", default=None, help="SPLIT_JSON:NAME, e.g. models/eval/split.json:train")
     ap.add_argument("--contents", nargs="*", default=None, help="only these content labels (e.g. walk walk-turn-left)")
+    ap.add_argument("--content-cluster", default=None,
+                    help="only the contents of this content cluster (walk run gesture: training.tracker.clusters)")
     ap.add_argument("--clusters", nargs="*", default=None,
                     help="only references of these content clusters (straight turning circle upper_body): an expert")
     ap.add_argument("--out", type=Path, required=True)
@@ -241,6 +243,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extra-refs", type=Path, nargs="*", default=[],
                     help="more reference folders used whole (no split filter), e.g. generated stylized references")
     args = ap.parse_args(argv)
+    if args.content_cluster:
+        from training.tracker.clusters import CONTENT_CLUSTERS
+
+        if args.content_cluster not in CONTENT_CLUSTERS:
+            ap.error(f"--content-cluster {args.content_cluster!r}: one of {sorted(CONTENT_CLUSTERS)}")
+        args.contents = [*(args.contents or []), *CONTENT_CLUSTERS[args.content_cluster]]
     refs, skipped = load_references(args.refs, args.names, split=args.split, contents=args.contents,
                                     clusters=args.clusters)
     if args.extra_refs:
