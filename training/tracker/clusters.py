@@ -60,9 +60,14 @@ def cluster_features(ref: G1Reference, rules: ClusterRules = ClusterRules()) -> 
             "mean_speed_m_s": speed}
 
 
+def _in_place(f: dict[str, float], rules: ClusterRules) -> bool:
+    """Arm-dominated or barely travelling: the upper-body / gesture rule of both schemes."""
+    return f["arm_energy_share"] > rules.arm_energy_share or f["mean_speed_m_s"] < rules.min_travel_speed
+
+
 def assign_cluster(ref: G1Reference, rules: ClusterRules = ClusterRules()) -> str:
     f = cluster_features(ref, rules)
-    if f["arm_energy_share"] > rules.arm_energy_share or f["mean_speed_m_s"] < rules.min_travel_speed:
+    if _in_place(f, rules):
         return "upper_body"
     if f["total_turn_deg"] > rules.circle_turn_deg:
         return "circle"
@@ -91,7 +96,7 @@ def content_cluster(ref: G1Reference, rules: ClusterRules = ClusterRules(), run_
     if c is not None:
         return c
     f = cluster_features(ref, rules)
-    if f["arm_energy_share"] > rules.arm_energy_share or f["mean_speed_m_s"] < rules.min_travel_speed:
+    if _in_place(f, rules):
         return "gesture"
     return "run" if f["mean_speed_m_s"] > run_speed else "walk"
 
