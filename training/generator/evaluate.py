@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
-from .protocol import WALKING, Action, generate_set, sampler_of, select_actions
+from .protocol import SAMPLER_NAMES, WALKING, Action, generate_set, sampler_of, select_actions
 from .scores import kinematic_scores, paired, recognition_scores
 
 
@@ -152,9 +152,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sweep", type=float, nargs="*", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     ap.add_argument("--actions", type=int, default=64)
     ap.add_argument("--steps", type=int, default=None, help="DDIM schedule length (default: the sampler's)")
-    ap.add_argument("--sampler", choices=["content", "noise"], default="content",
+    ap.add_argument("--sampler", choices=SAMPLER_NAMES, default="content",
                     help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER: from the content at "
-                         "0.75, weight 2 lambda); noise: DDIM from pure noise, weight lambda (sessions 4-7)")
+                         "0.75, weight 2 lambda, foot lock); content-unlocked: the same without the foot lock; noise: DDIM "
+                         "from pure noise, weight lambda (sessions 4-7)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data", default=None)
     ap.add_argument("--sim-rollouts", type=int, default=0, help="tracker rollouts per walking-type motion (0: no SR)")

@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     from style_gen_node.pipeline import GeneratorBundle
 
     from . import common as C
-    from .protocol import generate_set, sampler_of, select_actions
+    from .protocol import SAMPLER_NAMES, generate_set, sampler_of, select_actions
     from .scores import load_judges, style_hits
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -36,8 +36,9 @@ def main(argv=None) -> int:
     ap.add_argument("--actions", type=int, default=64)
     ap.add_argument("--guidance", type=float, default=1.0)
     ap.add_argument("--steps", type=int, default=None, help="schedule length (default: the node's sampler's)")
-    ap.add_argument("--sampler", choices=["content", "noise"], default="content",
-                    help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER); noise: sessions 4-7")
+    ap.add_argument("--sampler", choices=SAMPLER_NAMES, default="content",
+                    help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER); content-unlocked: without "
+                         "its foot lock; noise: sessions 4-7")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)

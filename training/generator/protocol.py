@@ -45,11 +45,20 @@ def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frame
     return out
 
 
+#: --sampler choices of the evaluation scripts: "content" (the node's sampler), "content-unlocked" (the same
+#: without the foot lock: the denoiser's own motion, sessions 8-10), "noise" (sessions 4-7: DDIM from pure
+#: noise, weight lambda).
+SAMPLER_NAMES: tuple[str, ...] = ("content", "content-unlocked", "noise")
+
+
 def sampler_of(name: str):
-    """"content" (the node's sampler) or "noise" (sessions 4-7: DDIM from pure noise, weight lambda)."""
+    """The ``style_gen_node.pipeline.Sampler`` of a ``SAMPLER_NAMES`` entry."""
+    from dataclasses import replace
+
     from style_gen_node.pipeline import NOISE_SAMPLER, PRODUCT_SAMPLER
 
-    return {"content": PRODUCT_SAMPLER, "noise": NOISE_SAMPLER}[name]
+    return {"content": PRODUCT_SAMPLER, "content-unlocked": replace(PRODUCT_SAMPLER, foot_lock=False),
+            "noise": NOISE_SAMPLER}[name]
 
 
 def generate_set(bundle, index, actions: list[Action], guidance: float, steps: int | None, embed=None,

@@ -5,10 +5,12 @@ data and generated stylized trajectories").
 
 For every clip of the training split whose content has a tracker cluster (``--contents``, default every
 content of `training.tracker.clusters.CONTENT_CLUSTERS`), ``--per-clip`` times: an exemplar of another style
-drawn from the training split, a guidance scale drawn from ``--guidance``, the shipped generator
-(``models/generator``), then the same retargeter as the node (``retarget_node.core``). Infeasible results are
+drawn from the training split, a style intensity lambda drawn from ``--guidance``, the shipped generator
+(``models/generator``) served through the node's sampler (``--sampler content``: from the content, weight 2
+lambda, foot lock), then the same retargeter as the node (``retarget_node.core``). Infeasible results are
 skipped and counted. Deterministic in ``--seed``; existing files are kept, so an interrupted run continues.
-Writes ``<out>/manifest.json``: the generator that made the references (a hash of its checkpoints) and the
+Writes ``<out>/manifest.json``: the generator that made the references (a hash of its checkpoints and the
+sampler) and the
 content clip, exemplar, style and lambda per file. References of another generator are stale: they are
 deleted and made again by the shipped one (the tracker must train on what the node will serve).
 """
@@ -21,14 +23,19 @@ from pathlib import Path
 
 import numpy as np
 
+from training.generator.protocol import SAMPLER_NAMES
+
 GENERATOR_FILES = ("vae.pt", "style_encoder.pt", "denoiser.pt")
 
 
-def generator_fingerprint(model_dir: Path) -> str:
-    """Hash of the checkpoints that decide what the generator makes (the library only indexes exemplars)."""
+def generator_fingerprint(model_dir: Path, sampler=None) -> str:
+    """Hash of the checkpoints and the sampler that decide what the generator serves (the library only indexes
+    exemplars)."""
     import hashlib
 
     h = hashlib.sha256()
+    if sampler is not None:
+        h.update(repr(sampler).encode())
     for name in GENERATOR_FILES:
         f = Path(model_dir) / name
         h.update(name.encode())
@@ -51,9 +58,9 @@ def load_manifest(out: Path, generator: str) -> dict:
     return refs
 
 
-def save_manifest(out: Path, generator: str, model_dir: Path, refs: dict) -> None:
+def save_manifest(out: Path, generator: str, model_dir: Path, refs: dict, sampler: str = "") -> None:
     (out / "manifest.json").write_text(json.dumps({"generator": generator, "model_dir": str(model_dir),
-                                                   "references": refs}, indent=1))
+                                                   "sampler": sampler, "references": refs}, indent=1))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,8 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-clip", type=int, default=1)
     ap.add_argument("--contents", nargs="*", default=None,
                     help="content labels (default: every content with a tracker cluster)")
-    ap.add_argument("--guidance", type=float, nargs="+", default=[0.5, 0.75, 1.0])
-    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--guidance", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="request lambdas")
+    ap.add_argument("--sampler", choices=SAMPLER_NAMES, default="content",
+                    help="content: served as the node serves a request (training.generator.protocol.SAMPLER_NAMES)")
     ap.add_argument("--max-frames", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
@@ -76,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from style_gen_node.pipeline import GeneratorBundle
     from training.generator import common as C
+    from training.generator.protocol import sampler_of
     from retarget_node.core import retarget_generated
     from training.tracker.clusters import CONTENT_TO_CLUSTER
 
@@ -88,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     clips = clips[:a.max_clips] if a.max_clips else clips
     pool = [c for c in index.clips(a.split) if index.data(c).features.shape[0] >= 60]
     rng = np.random.default_rng(a.seed)
-    generator = generator_fingerprint(a.model_dir)
+    sampler = sampler_of(a.sampler)
+    generator = generator_fingerprint(a.model_dir, sampler)
     manifest = load_manifest(a.out, generator)
     made = kept = infeasible = 0
     t0 = time.monotonic()
@@ -106,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
             x = bundle.normalize(index.data(c).features[:a.max_frames])[None]
             emb = bundle.style_embedding(bundle.normalize(index.data(ex).features))[None]
             with torch.no_grad():
-                _, j = bundle.generate(x, emb, lam, seed, a.steps)
+                _, j = bundle.stylize(x, emb, lam, seed, sampler)
             ref = retarget_generated(j[0].numpy(), name)
             if ref is None:
                 infeasible += 1
@@ -117,8 +127,8 @@ def main(argv: list[str] | None = None) -> int:
         if (ci + 1) % 20 == 0 or ci + 1 == len(clips):
             print(f"[stylized_refs] {ci + 1}/{len(clips)} clips: {made} new, {kept} kept, {infeasible} infeasible "
                   f"({time.monotonic() - t0:.0f} s)", flush=True)
-            save_manifest(a.out, generator, a.model_dir, manifest)
-    save_manifest(a.out, generator, a.model_dir, manifest)
+            save_manifest(a.out, generator, a.model_dir, manifest, repr(sampler))
+    save_manifest(a.out, generator, a.model_dir, manifest, repr(sampler))
     print(f"[stylized_refs] done: {made} new, {kept} kept, {infeasible} infeasible -> {a.out}")
     return 0
 

@@ -97,9 +97,12 @@ class _BaselineBundle:
     def normalize(self, raw_features: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(self.stats.normalize(np.asarray(raw_features, dtype=np.float64)), dtype=torch.float32)
 
-    def _output(self, x_norm: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _output(self, x_norm: torch.Tensor, sampler=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Raw features and joints, with the sampler's finish (foot lock) when one is given, so a baseline is
+        served and compared with the same post-process as the full model."""
         feats = self.stats.denormalize(x_norm)
-        return feats, F.recover_from_ric(feats)
+        joints = F.recover_from_ric(feats)
+        return sampler.finish(feats, joints) if sampler is not None else (feats, joints)
 
     @torch.no_grad()
     def generate(self, content_norm: torch.Tensor, style_emb: torch.Tensor, guidance: float = 1.0, seed: int = 0,
@@ -122,7 +125,8 @@ class MotionPuzzleBundle(_BaselineBundle):
                 sampler=None, steps: int | None = None, content_latent=None) -> tuple[torch.Tensor, torch.Tensor]:
         """content_norm (B, T, 263), style_emb (B, 3 * style_dim) -> (raw features (B, T, 263), joints
         (B, T, 22, 3)); the part codes are the content's own + ``lam`` (exemplar's - own). Deterministic:
-        ``seed``, ``sampler``, ``steps`` and ``content_latent`` are accepted for the common surface and unused."""
+        ``seed``, ``steps`` and ``content_latent`` are accepted for the common surface and unused; ``sampler``
+        only contributes its finish (foot lock)."""
         x = content_norm.to(self.device)
         emb = style_emb.to(self.device)
         if emb.dim() == 1:
@@ -130,7 +134,7 @@ class MotionPuzzleBundle(_BaselineBundle):
         if emb.shape[-1] != self.model.cfg.code_size:
             raise ValueError(f"style_emb of size {emb.shape[-1]} is not this model's part codes "
                              f"({self.model.cfg.code_size}): make it with style_embedding()")
-        return self._output(self.model.transfer(x, emb, lam))
+        return self._output(self.model.transfer(x, emb, lam), sampler)
 
 
 class MotionDiffuseBundle(_BaselineBundle):
@@ -171,7 +175,8 @@ class MotionDiffuseBundle(_BaselineBundle):
         """``style_emb``: the (B, 2) label condition from :meth:`label_condition` (not an exemplar embedding;
         one pair (2,) / (1, 2) is used for every row). Only the length T and batch size B of ``content_norm`` are used. Pure-noise DDIM with
         ``steps`` (default the config's), guidance ``config.guidance x lam``, start noise from ``seed``;
-        ``sampler`` and ``content_latent`` are accepted for the common surface and unused."""
+        ``content_latent`` is accepted for the common surface and unused; ``sampler`` only contributes its finish
+        (foot lock)."""
         B, T = content_norm.shape[0], content_norm.shape[1]
         cond = torch.as_tensor(style_emb)
         if cond.is_floating_point() or cond.dim() == 0 or cond.shape[-1] != 2 or cond.numel() not in (2, 2 * B):
@@ -182,7 +187,7 @@ class MotionDiffuseBundle(_BaselineBundle):
         if T > self.max_frames or T < 1:
             raise ValueError(f"length {T} outside 1..{self.max_frames} frames")
         x = self.model.sample(cond.to(self.device), T, self.model.cfg.guidance * float(lam), steps, seed=seed)
-        return self._output(x)
+        return self._output(x, sampler)
 
 
 __all__ = ["MotionPuzzleBundle", "MotionDiffuseBundle", "MOTION_PUZZLE_FILE", "MOTION_DIFFUSE_FILE", "NotTrained"]

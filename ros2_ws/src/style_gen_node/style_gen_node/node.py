@@ -67,6 +67,9 @@ class GenOptions:
                                   "the schedule (0: pure noise, the paper's sampler)", lo=0.0, hi=0.99)
     guidance_gain: float = option(PRODUCT_SAMPLER.guidance_gain, "guidance weight per unit of lambda (2 with the "
                                   "content start, 1 from pure noise)", lo=0.0, hi=10.0)
+    foot_lock: bool = option(PRODUCT_SAMPLER.foot_lock, "pin each stance foot where it lands (legs re-solved by "
+                             "two-bone IK; FSF 0.0061 -> 0.0001 on validation at unchanged style, "
+                             "reports/evaluation/report.md)")
     queue_depth: int = option(100, "requests held while one is generated", lo=1, hi=10000)
     threads: int = option(1, "torch threads", lo=1, hi=256)
     change_timeout: float = option(10.0, "s: a live change waits this long for each of the retarget and tracker "
@@ -96,7 +99,8 @@ class StyleGenNode(Node):
 
         torch.set_num_threads(args.threads)
         roots = [Path(r) for r in args.allowed_root] or [data_root(), repo_root()]
-        sampler = Sampler(steps=args.default_steps, start=args.sampler_start, guidance_gain=args.guidance_gain)
+        sampler = Sampler(steps=args.default_steps, start=args.sampler_start, guidance_gain=args.guidance_gain,
+                          foot_lock=args.foot_lock)
         cfg = ServiceConfig(allowed_roots=roots, max_guidance=args.max_guidance, max_steps=args.max_steps,
                             sampler=sampler)
         self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser, args.model)

@@ -45,18 +45,34 @@ class Sampler:
     the content keeps more of it, so the guidance weight is ``guidance_gain`` x lambda (2, chosen on validation so
     that lambda = 1 transfers the style as the pure-noise sampler did: SRA 79 vs 71 %). ``steps`` is the schedule's
     length; from ``start`` = 0.75 a 10-step schedule runs 8 steps (as good as 20 there: same SRA / CRA / FMD).
+
+    ``foot_lock`` pins each stance foot where it landed (``human_motion.foot_lock``: legs only, by two-bone IK,
+    written back into the features so both outputs agree): the denoiser's motion slides its stance feet at 2.6x
+    real clips, which a robot cannot do; on validation the lock takes FSF 0.0061 -> 0.0001 at unchanged SRA, CRA
+    and FMD (reports/evaluation/report.md, 'Session 11').
     """
 
     steps: int = 10
     start: float = 0.75          # 0: pure noise (the paper's sampler)
     guidance_gain: float = 2.0   # guidance weight = gain x lambda
+    foot_lock: bool = True
 
     def weight(self, lam: float) -> float:
         return float(self.guidance_gain * lam)
 
+    def finish(self, feats: torch.Tensor, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Decoded (B, T, 263) raw features and (B, T, 22, 3) joints -> what a request is served (foot lock)."""
+        if not self.foot_lock:
+            return feats, joints
+        from human_motion.foot_lock import lock_features
+
+        out = [lock_features(f) for f in feats.detach().cpu().double().numpy()]
+        return (torch.as_tensor(np.stack([o[0] for o in out])).to(feats),
+                torch.as_tensor(np.stack([o[1] for o in out])).to(joints))
+
 
 PRODUCT_SAMPLER = Sampler()
-NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0)  # sessions 4-7: DDIM from pure noise, weight = lambda
+NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0, foot_lock=False)  # sessions 4-7: DDIM from pure noise, weight = lambda
 
 
 def default_model_dir() -> Path:
@@ -173,7 +189,13 @@ class GeneratorBundle:
                 content_latent: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """``generate`` at style intensity ``lam`` through ``sampler`` (what a request is served with)."""
         z = self.stylize_latent(content_norm, style_emb, lam, seed, sampler, steps, content_latent)
-        return self.decode(z, content_norm.shape[1])
+        return self.serve(z, content_norm.shape[1], sampler)
+
+    @torch.no_grad()
+    def serve(self, z: torch.Tensor, frames: int, sampler: Sampler = PRODUCT_SAMPLER
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A sampled latent -> the served (raw features, joints): ``decode`` then the sampler's finish."""
+        return sampler.finish(*self.decode(z, frames))
 
     @torch.no_grad()
     def stylize_latent(self, content_norm: torch.Tensor, style_emb: torch.Tensor, lam: float = 1.0, seed: int = 0,

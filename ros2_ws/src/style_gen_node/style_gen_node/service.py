@@ -414,7 +414,7 @@ class GeneratorService:
 
     def _finish_motion(self, z: torch.Tensor, x: torch.Tensor, style_parts: str) -> tuple[np.ndarray, np.ndarray]:
         """A sampled latent -> (raw features (T, 263), joints (T, 22, 3), generator frame), part-wise style applied."""
-        return self._finish(*self.bundle.decode(z, x.shape[1]), x, style_parts)
+        return self._finish(*self.bundle.serve(z, x.shape[1], self.config.sampler), x, style_parts)
 
     def _finish(self, feats: torch.Tensor, joints: torch.Tensor, x: torch.Tensor,
                 style_parts: str) -> tuple[np.ndarray, np.ndarray]:
