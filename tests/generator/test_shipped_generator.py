@@ -65,3 +65,44 @@ def test_generated_motion_steps_like_real_motion(scores):
     for g in (0.0, 1.0):
         assert 0.5 * real["contact_fraction"] <= s[g]["contact_fraction"] <= 1.5 * real["contact_fraction"], s[g]
         assert s[g]["FSF"] <= 4.0 * max(real["FSF"], 1e-3), (s[g]["FSF"], real["FSF"])
+
+
+@pytest.fixture(scope="module")
+def served(shared_data):
+    """The same 16 actions at lambda 1 as the node serves them, with and without its foot lock."""
+    import dataclasses
+
+    import torch
+
+    from human_motion import eval_nets as E
+    from human_motion.features import joints_from_features
+    from style_gen_node.pipeline import PRODUCT_SAMPLER, GeneratorBundle
+    from training.generator import common as C
+    from training.generator.lever_eval import dataset2_actions
+    from training.generator.protocol import generate_set
+    from training.generator.scores import kinematic_scores, recognition_scores
+
+    torch.set_num_threads(2)
+    index = C.load_index(str(shared_data), 0, None)
+    actions = dataset2_actions(index, N_ACTIONS, seed=0, split="test")
+    bundle = GeneratorBundle.load("models/generator")
+    net, ck = E.load_eval_net("models/eval/motion_eval_net.pt")
+    out = {}
+    for name, sampler in (("locked", PRODUCT_SAMPLER), ("unlocked", dataclasses.replace(PRODUCT_SAMPLER, foot_lock=False))):
+        gen = generate_set(bundle, index, actions, 1.0, None, sampler=sampler)
+        out[name] = {**recognition_scores(net, ck, [x["features"] for x in gen], actions, None),
+                     **kinematic_scores([x["joints"] for x in gen])}
+    real = kinematic_scores([joints_from_features(index.data(a.content).features[:a.frames]) for a in actions])
+    print("\nserved at lambda 1: " + "; ".join(f"{k}: SRA {100 * r['SRA']:.1f} %, CRA {100 * r['CRA']:.1f} %, FSF "
+                                              f"{r['FSF']:.4f}, J_pos {r['J_pos']:.3f}" for k, r in out.items())
+          + f"; real contents FSF {real['FSF']:.4f}, J_pos {real['J_pos']:.3f}")
+    return out, real
+
+
+def test_the_served_motion_does_not_skate_and_keeps_its_style(served):
+    s, real = served
+    assert s["unlocked"]["FSF"] > 1.5 * real["FSF"]  # the denoiser alone slides its stance feet...
+    assert s["locked"]["FSF"] <= 0.5 * real["FSF"]    # ...the served motion does not
+    assert abs(s["locked"]["SRA"] - s["unlocked"]["SRA"]) <= 1 / N_ACTIONS  # the lock leaves the style alone
+    assert abs(s["locked"]["CRA"] - s["unlocked"]["CRA"]) <= 1 / N_ACTIONS
+    assert s["locked"]["J_pos"] <= 1.6 * real["J_pos"]

@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 
 
 def dataset2_actions(index, n: int, seed: int = 0, split: str = "val"):
@@ -52,6 +54,11 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="val", help="val for lever trials; test only for the final report")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--fmd-reference", default="train", help="split whose real dataset-2 clips FMD compares with")
+    ap.add_argument("--foot-lock", action="store_true",
+                    help="apply the node's foot lock (human_motion.foot_lock.lock_features) to every generated motion")
+    ap.add_argument("--reextract", action="store_true",
+                    help="also FMD of features extracted again from the served joints (what the robot gets; the "
+                         "generated rotation / velocity channels dropped)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
@@ -76,13 +83,31 @@ def main(argv=None) -> int:
     real_content_fmd = E.fmd(E.score_clips(net, content_feats)["embedding"], real_emb)
     print(f"[lever_eval] {a.split} split, {len(actions)} dataset-2 actions; real content clips: FMD "
           f"{real_content_fmd:.0f}", flush=True)
+    from human_motion import features as F
+
+    def reextracted_fmd(joints: list) -> float:
+        return E.fmd(E.score_clips(net, [F.extract_features(j).astype(np.float32) for j in joints])["embedding"],
+                     real_emb)
+
+    if a.reextract:
+        real_content_fmd_re = reextracted_fmd([F.joints_from_features(f) for f in content_feats])
+        print(f"[lever_eval] real content clips, features extracted again from their joints: FMD "
+              f"{real_content_fmd_re:.0f}", flush=True)
     rows = []
     for strength, g in [(st, g) for st in a.strength for g in a.guidance]:
         gen = generate_set(bundle, index, actions, g, a.steps, strength=strength)
+        if a.foot_lock:
+            from human_motion.foot_lock import lock_features
+
+            for x in gen:
+                f, j = lock_features(x["features"])
+                x["features"], x["joints"] = f.astype(np.float32), j.astype(np.float32)
         r = recognition_scores(net, ck, [x["features"] for x in gen], actions, real_emb)
         k = kinematic_scores([x["joints"] for x in gen])
         row = {"guidance": g, "strength": strength, "SRA": r["SRA"], "leakage": r["SRA_content_style"], "CRA": r["CRA"], "FMD": r["FMD"],
                **k}
+        if a.reextract:
+            row["FMD_reextracted"] = reextracted_fmd([x["joints"] for x in gen])
         if net2 is not None:
             r2 = recognition_scores(net2, ck2, [x["features"] for x in gen], actions, real_emb=None)
             row.update(SRA_judge2=r2["SRA"], leakage_judge2=r2["SRA_content_style"], CRA_judge2=r2["CRA"])
@@ -90,10 +115,13 @@ def main(argv=None) -> int:
                   f"{100 * r2['SRA_content_style']:.1f} % CRA {100 * r2['CRA']:.1f} %", flush=True)
         rows.append(row)
         print(f"[lever_eval] {den.name} strength {strength} lambda {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
-              f"CRA {100 * row['CRA']:.1f} % FMD {row['FMD']:.0f} FSF {row['FSF']:.4f} contact {row['contact_fraction']:.2f}",
-              flush=True)
-    res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows,
-           "real_content_fmd": real_content_fmd, "fmd_reference": a.fmd_reference,
+              f"CRA {100 * row['CRA']:.1f} % FMD {row['FMD']:.0f}"
+              + (f" (re-extracted {row['FMD_reextracted']:.0f})" if a.reextract else "")
+              + f" FSF {row['FSF']:.4f} A_pos {row['A_pos']:.3f} J_pos {row['J_pos']:.3f} contact "
+                f"{row['contact_fraction']:.2f}", flush=True)
+    res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows, "foot_lock": a.foot_lock,
+           "real_content_fmd": real_content_fmd,
+           "real_content_fmd_reextracted": real_content_fmd_re if a.reextract else None, "fmd_reference": a.fmd_reference,
            "meta": bundle.denoiser_meta if hasattr(bundle, "denoiser_meta") else {}, "wall_s": time.time() - t0}
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
