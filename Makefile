@@ -7,7 +7,8 @@ PYTEST_ARGS ?=
 .PHONY: soak
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
-	train-content-experts distill-content evaluate-tracker-contents
+	train-content-experts distill-content evaluate-tracker-contents train-content-sp stylized-test-refs \
+	evaluate-tracker-table3
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -91,6 +92,27 @@ distill-content: stylized-refs
 	@$(ENV) && python -m training.tracker.distill --experts models/tracker/content_experts --refs .cache/references \
 		--split models/eval/split.json:train --extra-refs .cache/references_stylized \
 		--init $(TRACKER_INIT) --out models/tracker/content_generalist --iters $(TRACKER_ITERS)
+
+# paper table 3 over every content at equal budget: 1090 iterations = 5.0 M samples each from the walk
+# generalist's checkpoint, as the content generalist's DAgger had: SP-original on the original references,
+# SP-stylized with the generated ones too (a rerun resumes and adds CONTENT_SP_ITERS more)
+CONTENT_SP_ITERS ?= 1090
+CONTENT_SP = python -m training.tracker.train --refs .cache/references --split models/eval/split.json:train \
+	--num-envs 192 --save-every 20 --threads 2 --iters $(CONTENT_SP_ITERS) --init $(TRACKER_INIT)
+train-content-sp: stylized-refs
+	@$(ENV) && $(CONTENT_SP) --out models/tracker/content_sp_original && \
+		$(CONTENT_SP) --extra-refs .cache/references_stylized --out models/tracker/content_sp_stylized
+
+# generated references of the test split's contents as the node serves them (lambda 0.5 and 1), and table 3 on
+# them: each row's policy, 8 rollouts per reference (>= 1024 per row)
+STYLIZED_TEST := .cache/stylized_test_g0.5 .cache/stylized_test_g1
+stylized-test-refs: references
+	@$(ENV) && python -m training.tracker.stylized_refs --split test --guidance 0.5 --out .cache/stylized_test_g0.5 && \
+		python -m training.tracker.stylized_refs --split test --guidance 1.0 --out .cache/stylized_test_g1
+TABLE3_ROWS ?= content_sp_original/policy.pt content_sp_stylized/policy.pt content_experts content_generalist/policy.pt
+evaluate-tracker-table3: stylized-test-refs
+	@$(ENV) && for p in $(TABLE3_ROWS); do python -m training.tracker.evaluate --policy models/tracker/$$p \
+		--refs $(STYLIZED_TEST) --rollouts 8 --out runs/table3_$$(echo $$p | cut -d/ -f1).json || exit 1; done
 
 # the held-out test split of every content, per-content table; TRACKER_POLICY a policy.pt or an experts folder
 TRACKER_POLICY ?= models/tracker/content_generalist/policy.pt

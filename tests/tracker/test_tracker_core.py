@@ -409,3 +409,23 @@ def test_stylized_references_of_another_generator_are_made_again(tmp_path):
     fp2 = generator_fingerprint(gen)
     assert fp2 != fp
     assert load_manifest(out, fp2) == {} and not (out / "gen-a.npz").exists()
+    # the sampler is part of what the node serves: the same checkpoints through another sampler are another generator
+    from training.generator.protocol import sampler_of
+
+    assert generator_fingerprint(gen, sampler_of("content")) != generator_fingerprint(gen, sampler_of("content-unlocked"))
+
+
+def test_stylized_references_are_served_as_the_node_serves(shared_data, tmp_path):
+    """One generated reference end to end: the node's sampler (foot lock on) recorded in the manifest."""
+    import json
+
+    from training.tracker.stylized_refs import main
+
+    out = tmp_path / "refs"
+    assert main(["--split", "test", "--contents", "walk", "--max-clips", "1", "--guidance", "1.0", "--out", str(out),
+                 "--data", str(shared_data)]) == 0
+    blob = json.loads((out / "manifest.json").read_text())
+    assert "foot_lock=True" in blob["sampler"] and "start=0.75" in blob["sampler"]
+    assert len(blob["references"]) == 1 and len(list(out.glob("gen-*.npz"))) == 1
+    ref = next(iter(blob["references"].values()))
+    assert ref["guidance"] == 1.0 and ref["style"] != ref["content"].split("_")[2]

@@ -10,8 +10,7 @@ drawn from the training split, a style intensity lambda drawn from ``--guidance`
 lambda, foot lock), then the same retargeter as the node (``retarget_node.core``). Infeasible results are
 skipped and counted. Deterministic in ``--seed``; existing files are kept, so an interrupted run continues.
 Writes ``<out>/manifest.json``: the generator that made the references (a hash of its checkpoints and the
-sampler) and the
-content clip, exemplar, style and lambda per file. References of another generator are stale: they are
+sampler) and the content clip, exemplar, style and lambda per file. References of another generator are stale: they are
 deleted and made again by the shipped one (the tracker must train on what the node will serve).
 """
 from __future__ import annotations
