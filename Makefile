@@ -8,7 +8,7 @@ PYTEST_ARGS ?=
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
 	train-content-experts distill-content evaluate-tracker-contents train-content-sp stylized-test-refs \
-	evaluate-tracker-table3
+	evaluate-tracker-table3 evaluate-tracker-walks
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -115,12 +115,15 @@ evaluate-tracker-table3: stylized-test-refs
 		--refs $(STYLIZED_TEST) --rollouts 8 --out runs/table3_$$(echo $$p | cut -d/ -f1).json || exit 1; done
 
 # the held-out test split of every content, per-content table; TRACKER_POLICY a policy.pt or an experts folder
+# (default: the deployed policy, styleg1_common.paths.DEPLOYED_TRACKER_POLICY)
 TRACKER_POLICY ?= models/tracker/content_generalist/policy.pt
-evaluate-tracker-contents: references
+evaluate-tracker: references
 	@$(ENV) && python -m training.tracker.evaluate --policy $(TRACKER_POLICY) --refs .cache/references \
 		--split models/eval/split.json:test --rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval_contents.json
+evaluate-tracker-contents: evaluate-tracker
 
-evaluate-tracker: setup
+# sessions 1-5's record: the walk generalist on the test split's walks
+evaluate-tracker-walks: references
 	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/walk_generalist/policy.pt --refs .cache/references \
 		--split models/eval/split.json:test --contents walk walk-turn-left walk-turn-right \
 		--rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval.json

@@ -14,9 +14,11 @@ the tracker table.
    held-out test split: full model, regularisation ablations and the modulation-only baseline, FMD / CRA /
    SRA / FSF / A_pos / J_pos, and the simulated success rate of the generated walking-type motions
    retargeted to the G1 and tracked by the shipped policy (``--rollouts`` per motion).
-2. Tracker (paper table 3): every tracking policy that exists among the table's variants, on the held-out
-   real walking references (retargeted test split) and on the stylized references the full generator made in
-   step 1, the same references and seeds for each policy; PD playback of the reference as the floor.
+2. Tracker (paper table 3): every tracking policy that exists among the table's variants (over every content,
+   session 11), on the held-out real references of every content (retargeted test split) and on the stylized
+   references the full generator made in step 1, the same references and seeds for each policy; PD playback of
+   the reference as the floor. ``make evaluate-tracker-table3`` is the table on generated references of every
+   test content at lambda 0.5 and 1.
 
 Both cores (``--workers``); resumable (each step caches under ``<out>/cache``); writes ``<out>/report.md``.
 """
@@ -28,15 +30,16 @@ import sys
 import time
 from pathlib import Path
 
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
 from training.generator.scores import JUDGES
 
-TRACKER_VARIANTS = {  # paper table 3 name -> checkpoint (those not trained yet are listed as such)
-    "SP-original": Path("models/tracker/walk_generalist/policy.pt"),
-    "SP-stylized": Path("models/tracker/sp_stylized/policy.pt"),
-    "SE-only": Path("models/tracker/experts"),  # <cluster>/policy.pt, each reference tracked by its cluster's expert
-    "CD-generalist": Path("models/tracker/cd_generalist/policy.pt"),
+TRACKER_VARIANTS = {  # paper table 3 name -> checkpoint over every content (session 11; the walking-only variants
+    # of sessions 1-5 stay in models/tracker/{walk_generalist,sp_stylized,experts,cd_generalist} as their record)
+    "SP-original": Path("models/tracker/content_sp_original/policy.pt"),
+    "SP-stylized": Path("models/tracker/content_sp_stylized/policy.pt"),
+    "SE-only": Path("models/tracker/content_experts"),  # <cluster>/policy.pt, each reference by its cluster's expert
+    "CD-generalist": Path(DEPLOYED_TRACKER_POLICY),
 }
-WALK_CONTENTS = ["walk", "walk-turn-left", "walk-turn-right"]
 
 
 def is_trained(ckpt: Path) -> bool:
@@ -46,10 +49,11 @@ def is_trained(ckpt: Path) -> bool:
 
 def real_test_refs(refs: Path, split: Path, max_refs: int) -> list[Path]:
     from g1_robot.reference import G1Reference
+    from training.tracker.clusters import CONTENT_TO_CLUSTER
     from training.tracker.train import clip_content
 
     allowed = set(json.loads(split.read_text())["splits"]["test"])
-    files = [f for f in sorted(refs.rglob("*.npz")) if f.stem in allowed and clip_content(f.stem) in WALK_CONTENTS]
+    files = [f for f in sorted(refs.rglob("*.npz")) if f.stem in allowed and clip_content(f.stem) in CONTENT_TO_CLUSTER]
     files = [f for f in files if G1Reference.stored_feasibility(f)[0]]
     return files[:max_refs] if max_refs else files
 
@@ -205,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     md = ["# StyleG1 evaluation report", "", f"Command: `{cmd}` (wall {time.monotonic() - t0:.0f} s on this machine).",
           "", *pre, "## Generation, all test contents (both data sets)", "", (a.out / "generation" / "report.md").read_text().split("\n", 2)[2].replace("](sweep.png)", "](generation/sweep.png)").replace("Command:", "Generation step:", 1), "",
           "## Tracker (paper table 3)", "",
-          f"Real: {len(real)} held-out retargeted walking references (test split: {', '.join(WALK_CONTENTS)}); "
+          f"Real: {len(real)} held-out retargeted references of every content with a tracker cluster (test split); "
           f"stylized: the {len(stylized)} walking-type references the full generator made above. {tr_rollouts} seeded "
           "rollouts per reference at 1 kHz PD with domain randomisation and velocity pushes; the same seeds for "
           "every policy.", "",
