@@ -9,22 +9,19 @@ gives (the style ignored: SRA(1) ~ SRA(0) ~ 5 %).
 """
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 N_ACTIONS = 16
 
 
 @pytest.fixture(scope="module")
-def scores(shared_data):
+def shipped(shared_data):
+    """The fixed actions, the shipped generator and judge 1, loaded once for the module."""
     import torch
 
     from human_motion import eval_nets as E
-    from human_motion.features import joints_from_features
     from style_gen_node.pipeline import GeneratorBundle
     from training.generator import common as C
-    from training.generator.protocol import generate_set
-    from training.generator.scores import kinematic_scores, recognition_scores
     from training.generator.lever_eval import dataset2_actions
 
     torch.set_num_threads(2)
@@ -33,6 +30,17 @@ def scores(shared_data):
     bundle = GeneratorBundle.load("models/generator")
     assert bundle.trained, bundle.info
     net, ck = E.load_eval_net("models/eval/motion_eval_net.pt")
+    return index, actions, bundle, net, ck
+
+
+@pytest.fixture(scope="module")
+def scores(shipped):
+    from human_motion import eval_nets as E
+    from human_motion.features import joints_from_features
+    from training.generator.protocol import generate_set
+    from training.generator.scores import kinematic_scores, recognition_scores
+
+    index, actions, bundle, net, ck = shipped
     real = [index.data(c).features for c in index.clips("test") if c.dataset == "dataset-2"]
     real_emb = E.score_clips(net, real)["embedding"]
     out = {}
@@ -68,25 +76,16 @@ def test_generated_motion_steps_like_real_motion(scores):
 
 
 @pytest.fixture(scope="module")
-def served(shared_data):
+def served(shipped):
     """The same 16 actions at lambda 1 as the node serves them, with and without its foot lock."""
     import dataclasses
 
-    import torch
-
-    from human_motion import eval_nets as E
     from human_motion.features import joints_from_features
-    from style_gen_node.pipeline import PRODUCT_SAMPLER, GeneratorBundle
-    from training.generator import common as C
-    from training.generator.lever_eval import dataset2_actions
+    from style_gen_node.pipeline import PRODUCT_SAMPLER
     from training.generator.protocol import generate_set
     from training.generator.scores import kinematic_scores, recognition_scores
 
-    torch.set_num_threads(2)
-    index = C.load_index(str(shared_data), 0, None)
-    actions = dataset2_actions(index, N_ACTIONS, seed=0, split="test")
-    bundle = GeneratorBundle.load("models/generator")
-    net, ck = E.load_eval_net("models/eval/motion_eval_net.pt")
+    index, actions, bundle, net, ck = shipped
     out = {}
     for name, sampler in (("locked", PRODUCT_SAMPLER), ("unlocked", dataclasses.replace(PRODUCT_SAMPLER, foot_lock=False))):
         gen = generate_set(bundle, index, actions, 1.0, None, sampler=sampler)
