@@ -57,8 +57,8 @@ def main(argv=None) -> int:
     ap.add_argument("--foot-lock", action="store_true",
                     help="apply the node's foot lock (human_motion.foot_lock.lock_features) to every generated motion")
     ap.add_argument("--reextract", action="store_true",
-                    help="also FMD of features extracted again from the served joints (what the robot gets; the "
-                         "generated rotation / velocity channels dropped)")
+                    help="also FMD of features extracted again from the generated joints (re-posed on the canonical "
+                         "skeleton; training.generator.reextract_probe says why it differs)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
