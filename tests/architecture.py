@@ -5,14 +5,17 @@ Layers, bottom to top (a module may import its own layer's packages and those be
 
     0  styleg1_common                      geometry, paths (numpy only)
     1  g1_robot, human_motion              the robot table / model / reference type; the human-motion library
-    2  style_msgs, unitree_hg, tf2_msgs, styleg1_ros   the ROS contract: messages, topic table, run_node, parameters
+    2  style_msgs, unitree_hg, tf2_msgs, styleg1_ros   the ROS contract: messages, topic table, run_node, parameters;
+       unitree_lowlevel                    Unitree's low-level messages as bytes (packing, CRC; no rclpy)
     3  cores: style_gen_node, retarget_node, tracker_node, g1_sim_bridge, g1_hw_bridge (all but the node modules)
     4  node modules: <package>.node, g1_sim_bridge.pose_commander, g1_sim_bridge.unitree_sim
     5  styleg1_bringup                     the launcher, the demo, bag analysis
 
 Rules: a core never imports rclpy or the ROS layer's node-facing modules, nor a node module; nothing below the
 launcher imports it; training imports no node module and no launcher; g1_robot and human_motion know nothing
-of each other; every package.xml declares exactly the StyleG1 packages (and rclpy) its modules import.
+of each other; the cores know nothing of each other where FORBIDDEN says so (the simulated robot does not depend on
+the hardware bridge: both stand on unitree_lowlevel); every package.xml declares exactly the StyleG1 packages (and
+rclpy) its modules import.
 """
 from __future__ import annotations
 
@@ -22,17 +25,25 @@ from dataclasses import dataclass
 from pathlib import Path
 
 WORKSPACE_PACKAGES = ("styleg1_common", "g1_robot", "human_motion", "style_msgs", "unitree_hg", "tf2_msgs", "styleg1_ros",
+                      "unitree_lowlevel",
                       "style_gen_node", "retarget_node", "tracker_node", "g1_sim_bridge", "g1_hw_bridge", "styleg1_bringup")
 LAYER = {"styleg1_common": 0, "g1_robot": 1, "human_motion": 1, "style_msgs": 2, "unitree_hg": 2, "tf2_msgs": 2,
-         "styleg1_ros": 2,
+         "styleg1_ros": 2, "unitree_lowlevel": 2,
          "style_gen_node": 3, "retarget_node": 3, "tracker_node": 3, "g1_sim_bridge": 3, "g1_hw_bridge": 3,
          "styleg1_bringup": 5}
 NODE_MODULES = {"style_gen_node.node", "retarget_node.node", "tracker_node.node", "g1_sim_bridge.node",
                 "g1_sim_bridge.pose_commander", "g1_sim_bridge.unitree_sim", "g1_hw_bridge.node"}
-# the ROS runtime: allowed only in the ROS layer, node modules and the launcher
+# packages of the ROS layer that are plain Python all the same (no ROS runtime)
+NO_ROS = {"unitree_lowlevel"}
+# the ROS runtime: allowed only in the ROS layer (NO_ROS aside), node modules and the launcher
 ROS_RUNTIME = ("rclpy", "rcl_interfaces")
 # packages a layer-1 package must not import from each other (independent libraries)
 INDEPENDENT = {("g1_robot", "human_motion"), ("human_motion", "g1_robot")}
+# edges between packages of the same or adjacent layers that the picture forbids: (importer, imported)
+FORBIDDEN = {("g1_sim_bridge", "g1_hw_bridge"): "the simulated robot imports the hardware bridge",
+             ("g1_hw_bridge", "g1_sim_bridge"): "the hardware bridge imports the simulator",
+             ("g1_sim_bridge", "tracker_node"): "a bridge imports the tracker",
+             ("g1_hw_bridge", "tracker_node"): "a bridge imports the tracker"}
 
 
 @dataclass(frozen=True)
@@ -114,12 +125,14 @@ def check(root: Path) -> list[str]:
                 if layer == 3 and _is_node_module(i):
                     problems.append(f"{where}: core module {m.name} imports node module {i}")
                 continue
-            if top in ROS_RUNTIME and layer in (0, 1, 3):
+            if top in ROS_RUNTIME and (layer in (0, 1, 3) or m.package in NO_ROS):
                 problems.append(f"{where}: {'core ' if layer == 3 else ''}module {m.name} imports {top}")
             if top not in LAYER:
                 continue
             if (m.package, top) in INDEPENDENT:
                 problems.append(f"{where}: {m.package} imports {top} (independent libraries)")
+            elif (m.package, top) in FORBIDDEN:
+                problems.append(f"{where}: {m.name} imports {i}: {FORBIDDEN[(m.package, top)]}")
             elif top == "styleg1_bringup" and layer < 5:
                 problems.append(f"{where}: {m.name} imports the launcher ({i})")
             elif _is_node_module(i) and layer < 5:

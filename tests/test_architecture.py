@@ -40,6 +40,16 @@ def _copy_sources(dst: Path) -> None:
      "(layer 1) imports retarget_node.core"),
     # the launcher used by bag analysis' lower layer
     ("ros2_ws/src/styleg1_ros/styleg1_ros/messages.py", "from styleg1_bringup.bag import read_bag", "imports the launcher"),
+    # the simulated robot that reaches into the hardware bridge (both stand on unitree_lowlevel)
+    ("ros2_ws/src/g1_sim_bridge/g1_sim_bridge/unitree_sim.py", "from g1_hw_bridge.safety import Phase",
+     "the simulated robot imports the hardware bridge"),
+    # a bridge that knows the tracker
+    ("ros2_ws/src/g1_sim_bridge/g1_sim_bridge/sim.py", "from tracker_node.controller import TrackingController",
+     "a bridge imports the tracker"),
+    ("ros2_ws/src/g1_hw_bridge/g1_hw_bridge/safety.py", "from tracker_node.policy import load_policy",
+     "a bridge imports the tracker"),
+    # the low-level codec that reaches for rclpy
+    ("ros2_ws/src/unitree_lowlevel/unitree_lowlevel/cdr.py", "import rclpy", "unitree_lowlevel.cdr imports rclpy"),
 ])
 def test_a_back_edge_is_caught(tmp_path, file, line, expect):
     _copy_sources(tmp_path)

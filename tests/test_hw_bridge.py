@@ -4,11 +4,9 @@ The test publishes signed ``LowState`` from a thread (a perfect robot: every joi
 command put it, the IMU says what the test decides) and records every ``lowcmd``. That is a robot the test can
 make stale, tilt or lie about its CRC, which the simulated robot never does.
 
-The link runs at ``RATE`` = 100 Hz here, not the G1's 500: "stale" is 3 periods, and on these 2 shared cores a
-Python publisher thread and the bridge's reader are scheduled with gaps of several milliseconds (a 500 Hz run
-saw a 7.1 ms gap during a stand-up, a spurious damping), so 3 periods of 2 ms would test the machine's scheduler,
-not the bridge. The state machine itself is tested at 500 Hz periods in tests/test_hw_safety.py; the gap
-distribution at 500 Hz is a figure of ``make bench`` (benchmarks/bench_hw_bridge.py).
+The bridge runs with its shipped rules: a ``lowcmd`` for every policy target and a 50 Hz stream otherwise (the
+control period), ``lowstate`` stale after 60 ms (3 control periods); the test's robot publishes ``lowstate`` at the
+G1's 500 Hz. The gap distribution of the link is a figure of ``make bench`` (benchmarks/bench_hw_bridge.py).
 """
 from __future__ import annotations
 
@@ -19,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from g1_robot import JOINT_NAMES, NUM_JOINTS, robot_table
+from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES, NUM_JOINTS, robot_table
 from styleg1_bringup.client import GraphClient
 from styleg1_bringup.graph import Graph, python_module
 from styleg1_ros.interfaces import TOPICS
@@ -29,8 +27,8 @@ pytestmark = pytest.mark.ros
 
 UP = np.array([1.0, 0.0, 0.0, 0.0])
 DAMPING, STAND_UP, HOLD, POLICY = 1, 2, 3, 4
-RATE = 100.0           # Hz of lowstate and lowcmd in these tests
-PERIOD_MS = 1e3 / RATE
+RATE = 500.0                        # Hz of the test robot's lowstate: the G1's
+PERIOD_MS = 1e3 * CONTROL_PERIOD_S  # the bridge's command period (its default rate) and stale unit
 
 
 class FakeG1:
@@ -41,7 +39,7 @@ class FakeG1:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from unitree_hg.msg import LowCmd, LowState
 
-        from g1_hw_bridge.lowlevel import read_lowcmd
+        from unitree_lowlevel.lowlevel import read_lowcmd
 
         self.read_lowcmd = read_lowcmd
         self.c, self.rate = client, rate
@@ -65,7 +63,7 @@ class FakeG1:
         self.thread.start()
 
     def _on_cmd(self, msg) -> None:
-        from g1_hw_bridge.crc import lowcmd_crc
+        from unitree_lowlevel.crc import lowcmd_crc
 
         assert int(msg.crc) == lowcmd_crc(msg), "the bridge sent a lowcmd with a wrong CRC"
         cmd = self.read_lowcmd(msg)
@@ -80,7 +78,7 @@ class FakeG1:
                 self.diag.append((time.monotonic(), {kv.key: kv.value for kv in st.values}))
 
     def _run(self) -> None:
-        from g1_hw_bridge.lowlevel import fill_lowstate
+        from unitree_lowlevel.lowlevel import fill_lowstate
 
         period, due = 1.0 / self.rate, time.perf_counter()
         while not self._stop.is_set():
@@ -128,22 +126,13 @@ def is_damping(cmd, kd: float = 8.0) -> bool:
     return bool(cmd.enable and np.all(cmd.kp == 0.0) and np.allclose(cmd.kd, kd))
 
 
-# Tests that are not about the link's freshness give the bridge 10 periods (100 ms) before a stale lowstate
-# damps: the test's publisher is a Python thread sharing its GIL with an rclpy executor, and on a loaded CI
-# machine a stand-up was once damped by a >30 ms gap of that thread (stop 25). The staleness test keeps the
-# deployed 3 periods.
-RELAXED_STALE_PERIODS = 10
-
-
 @pytest.fixture
-def hw(request, tmp_path):
-    stale_periods = getattr(request, "param", RELAXED_STALE_PERIODS)
+def hw(tmp_path):
     graph = Graph(tmp_path / "logs")
     client = GraphClient("fake_g1")
     robot = FakeG1(client)
     spec = python_module("g1_hw_bridge", "g1_hw_bridge.node",
-                         *ros_params(mode="realtime", lowcmd_rate=RATE, stand_up_s=0.3,
-                                     stale_periods=stale_periods, stats_out=tmp_path / "hw_stats.json"))
+                         *ros_params(mode="realtime", stand_up_s=0.5, stats_out=tmp_path / "hw_stats.json"))
     try:
         graph.start(spec)
         assert client.wait_until(lambda: robot.phase() is not None and len(robot.cmds) > 20, 20), \
@@ -226,7 +215,7 @@ def test_nan_and_out_of_limit_targets_are_never_sent(hw):
         pub.publish(JointTargets(joint_names=list(JOINT_NAMES), positions=bad.tolist()))
         assert client.wait_until(lambda: robot.phase() == "DAMPING", 5), robot.phase()
         # the diagnostics and the lowcmd stream are two topics: the first damping command may arrive just after
-        assert client.wait_until(lambda: is_damping(robot.commands_since(t)[-1]), 2)
+        assert client.wait_until(lambda: bool(c := robot.commands_since(t)) and is_damping(c[-1]), 2)
         after = robot.commands_since(t)
         assert after and all(np.isfinite(c.q).all() for c in after)
         assert all(((c.q >= table.lower - 1e-6) & (c.q <= table.upper + 1e-6)).all() for c in after)
@@ -235,7 +224,6 @@ def test_nan_and_out_of_limit_targets_are_never_sent(hw):
         assert request(client, DAMPING).success  # (already there: always accepted)
 
 
-@pytest.mark.parametrize("hw", [3], indirect=True)
 def test_stale_lowstate_damps_within_three_periods(hw):
     graph, client, robot = hw
     to_policy(client, robot)
@@ -300,8 +288,7 @@ def test_dry_run_commands_nothing(tmp_path):
     client.node.create_subscription(LowCmd, "lowcmd/dry_run", dry.append, TOPICS["lowcmd/dry_run"].qos())
     try:
         graph.start(python_module("g1_hw_bridge", "g1_hw_bridge.node",
-                                  *ros_params(mode="realtime", lowcmd_rate=RATE, stand_up_s=0.3, dry_run=True,
-                                             stale_periods=RELAXED_STALE_PERIODS)))
+                                  *ros_params(mode="realtime", stand_up_s=0.5, dry_run=True)))
         assert client.wait_until(lambda: len(dry) > 20 and robot.phase() == "DAMPING", 20)
         assert request(client, STAND_UP).success
         assert client.wait_until(lambda: robot.phase() == "HOLD", 10), robot.phase()

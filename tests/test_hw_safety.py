@@ -84,13 +84,16 @@ def test_policy_targets_are_sent_clamped_and_bad_ones_never():
     assert not sm2.on_targets(t, nan) and sm2.phase == Phase.DAMPING
 
 
-def test_stale_lowstate_goes_to_damping_within_three_periods():
+def test_stale_lowstate_goes_to_damping_after_three_control_periods():
+    from g1_robot import CONTROL_PERIOD_S
+
     sm = SafetyStateMachine()
+    assert sm.cfg.stale_s == pytest.approx(3 * CONTROL_PERIOD_S)  # the rule is stated in time: 60 ms
     t = _to_policy(sm)
     sm.on_targets(t, robot_table().default_pose)
-    sm.command(t + 3 * DT)  # 3 periods old: still fine
+    sm.command(t + 3 * CONTROL_PERIOD_S)  # 3 control periods old: still fine
     assert sm.phase == Phase.POLICY
-    sm.command(t + 3 * DT + 1e-4)
+    sm.command(t + 3 * CONTROL_PERIOD_S + 1e-4)
     assert sm.phase == Phase.DAMPING and "stale" in sm.reason
 
 

@@ -118,3 +118,21 @@ def test_a_shove_on_the_hardware_path_ends_the_trial_with_a_safety_stop(tmp_path
     stats = json.loads((tmp_path / "run" / "hw_bridge_stats.json").read_text())
     assert stats["phase"] == "DAMPING" and any("tilt" in f for f in stats["faults"]), stats["faults"]
     print(f"\nshove: trial ended '{o.reason}' {time.monotonic() - t0:.1f} s after the push; bridge faults {stats['faults']}")
+
+
+def test_the_hardware_path_runs_a_walk_in_real_time_with_its_default_safety_rules(tmp_path):
+    """The real robot's path at the robot's own pace: the simulated G1 streaming lowstate at 500 Hz, the hardware bridge
+    with its shipped rules (a lowcmd per policy target and a 50 Hz floor, lowstate stale after 60 ms): a 4 s walk ends
+    completed, with no safety fault while it ran and the command stream at the control period."""
+    s = run(parse_args(["--robot", "unitree-sim", "--realtime", "--no-video", "--duration", "4",
+                        "--out", str(tmp_path / "rt")]))
+    hw = s["hw_bridge"]
+    print(f"\nrealtime hardware path: {s['reason']}, tracking error {s['tracking_error']:.4f}; lowcmd period "
+          f"{hw['lowcmd_period']}, state -> lowcmd {hw['state_to_lowcmd']}, bridge CPU {hw['cpu_share']:.2f}, "
+          f"faults {hw['faults']}")
+    assert s["success"], (s["reason"], s["stages"], hw["faults"])
+    assert hw["faults_during_trial"] == [], hw["faults"]
+    assert hw["crc_errors"] == 0 and hw["lowcmd_rate_hz"] == 50.0 and hw["stale_s"] == pytest.approx(0.06)
+    assert 19.0 < hw["lowcmd_period"]["p50_ms"] < 21.0, hw["lowcmd_period"]
+    assert hw["missed_lowcmds"] <= 0.1 * hw["lowcmd_period"]["n"], hw
+    assert s["unitree_sim"]["crc_errors"] == 0

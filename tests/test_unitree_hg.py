@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import pytest
 
-from g1_hw_bridge import crc as C
+from unitree_lowlevel import crc as C
 
 
 def reference_crc(words) -> int:
@@ -95,3 +95,67 @@ def test_a_corrupted_lowstate_is_recognised():
     assert C.lowstate_crc_ok(s)
     s.motor_state[7].q += 0.01
     assert not C.lowstate_crc_ok(s)
+
+
+def _random_lowstate(rng):
+    from unitree_hg.msg import LowState
+
+    from unitree_lowlevel.lowlevel import fill_lowstate
+
+    q, dq, tau = rng.normal(0, 1, (3, 29))
+    quat, (gyro, acc, rpy) = rng.normal(0, 1, 4), rng.normal(0, 1, (3, 3))
+    m = LowState()
+    fill_lowstate(m, int(rng.integers(0, 2**31)), q, dq, tau, quat, gyro, acc, rpy=rpy, epoch=int(rng.integers(0, 99)),
+                  mode_machine=int(rng.integers(1, 6)))
+    return m, (q, dq, tau, quat, gyro, acc, rpy)
+
+
+def test_the_cdr_codec_is_rclpys_serialization_and_the_robots_crc():
+    """Bytes in, bytes out: the codec writes what rclpy serializes (every data byte; CDR's padding bytes are
+    unspecified and rclpy leaves whatever its buffer held there), reads what rclpy serialized, and its CRC is the
+    struct packing's; a flipped data bit is caught."""
+    from rclpy.serialization import serialize_message
+
+    from unitree_lowlevel.cdr import LowCmdCodec, LowStateCodec
+    from unitree_lowlevel.lowlevel import MotorCommand, read_lowcmd, read_lowstate
+
+    rng = np.random.default_rng(7)
+    S, Cm = LowStateCodec(), LowCmdCodec()
+
+    def same_data(codec, a: bytes, b: bytes) -> bool:
+        idx = 4 + codec.layout.byte_map()[1]
+        return len(a) == len(b) and a[:4] == b[:4] and np.array_equal(np.frombuffer(a, np.uint8)[idx],
+                                                                      np.frombuffer(b, np.uint8)[idx])
+    assert (S.layout.c_size, Cm.layout.c_size) == (C.LOWSTATE_SIZE, C.LOWCMD_SIZE)
+    for _ in range(5):
+        m, (q, dq, tau, quat, gyro, acc, rpy) = _random_lowstate(rng)
+        wire = bytes(serialize_message(m))
+        assert same_data(S, S.encode(m.tick, q, dq, tau, quat, gyro, acc, rpy=rpy, epoch=m.reserve[0],
+                                     mode_machine=m.mode_machine), wire)
+        view, ok = S.decode(wire)
+        want = read_lowstate(m)
+        assert ok and view.tick == want.tick and view.epoch == want.epoch
+        f32 = lambda a: np.asarray(a, dtype=np.float32).astype(np.float64)  # noqa: E731 (what the wire carries)
+        for k in ("q", "dq", "tau_est", "quat_wxyz", "gyro", "acc"):
+            assert np.array_equal(getattr(view, k), f32(getattr(want, k))), k
+        bad = bytearray(wire)
+        bad[4 + int(rng.choice(S.layout.byte_map()[1]))] ^= 0x10
+        assert not S.decode(bytes(bad))[1]
+
+        cmd = MotorCommand(*rng.normal(0, 1, (5, 29)), enable=bool(rng.integers(0, 2)))
+        from unitree_hg.msg import LowCmd
+
+        from unitree_lowlevel.lowlevel import fill_lowcmd
+
+        mc = LowCmd()
+        fill_lowcmd(mc, cmd, 3)
+        wire = bytes(serialize_message(mc))
+        assert same_data(Cm, Cm.encode(cmd, 3), wire)
+        got, ok = Cm.decode(wire)
+        ref = read_lowcmd(mc)
+        assert ok and got.enable == ref.enable
+        for k in ("q", "dq", "tau", "kp", "kd"):
+            assert np.array_equal(getattr(got, k), f32(getattr(ref, k))), k
+        assert C.lowcmd_crc(mc) == mc.crc  # the codec's CRC is the packing's
+    with pytest.raises(ValueError, match="bytes"):
+        S.decode(wire[:100])

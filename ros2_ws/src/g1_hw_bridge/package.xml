@@ -7,6 +7,7 @@
   <maintainer email="dev@styleg1.org">StyleG1 developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>g1_robot</exec_depend>
+  <exec_depend>unitree_lowlevel</exec_depend>
   <exec_depend>styleg1_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -11,11 +11,11 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <exec_depend>g1_robot</exec_depend>
+  <exec_depend>unitree_lowlevel</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>unitree_hg</exec_depend>
-  <exec_depend>g1_hw_bridge</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

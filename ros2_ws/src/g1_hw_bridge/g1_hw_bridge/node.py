@@ -9,8 +9,13 @@ its last fault and the link figures go out on ``/diagnostics`` (``diagnostic_msg
 them) at 2 Hz and on every change.
 
 Two clock modes:
-- realtime (a real robot): a thread sends ``lowcmd`` at ``lowcmd_rate`` (500 Hz) from the newest targets; the
-  ``lowstate`` age is checked on every command (stale -> damping).
+- realtime (a real robot): in POLICY each new target goes out as a ``lowcmd`` the moment it arrives, once per
+  control period, as Unitree's own Python deployment of RL policies does (``unitree_rl_gym`` ``deploy_real``:
+  one ``LowCmd`` per policy step, the motor drivers run the PD law and hold the last command in between); a thread
+  sends at ``lowcmd_rate`` (default: the control rate, 50 Hz) whenever no command went out for a period — the
+  stand-up, hold and damping streams, and a policy that is late. The ``lowstate`` age is checked on every command
+  against ``stale_s`` (3 control periods: 60 ms) -> damping. (A 500 Hz Python loop, what Unitree's C++ examples
+  run, did not hold its 6 ms stale rule on 2 shared cores: gaps of ~10 ms at p99.)
 - lockstep (sim-to-sim only, against ``g1_sim_bridge.unitree_sim`` in lockstep): one ``lowcmd`` per ``lowstate``,
   and at each control-period boundary in POLICY the bridge waits for the targets answering that state, so a
   trial is as deterministic as on the direct bridge. In DAMPING / HOLD the simulated time stands still (one
@@ -41,15 +46,14 @@ from style_msgs.srv import ResetSim, SetPhase
 from unitree_hg.msg import LowCmd, LowState
 
 from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES, NUM_JOINTS
-from g1_hw_bridge.crc import lowstate_crc_ok
-from g1_hw_bridge.lowlevel import fill_lowcmd, read_lowstate
 from g1_hw_bridge.safety import Phase, SafetyConfig, SafetyStateMachine
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import robot_description_msg, state_messages, tf_message
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import (RT_PRIORITY_HELP, freeze_heap, parse_priority, percentiles_ms, prepare_process,
-                                   raise_thread_priority, write_stats)
+from styleg1_ros.realtime import (RT_PRIORITY_HELP, parse_priority, percentiles_ms, raise_thread_priority,
+                                   robot_side_placement, write_stats)
 from styleg1_ros.run import Spin, run_node
+from unitree_lowlevel.cdr import LowCmdCodec, LowStateCodec
 
 # RobotState.status per phase: the tracker ends a trial on SAFETY_STOP, and reads HOLD as a bridge not taking its
 # targets (the simulated bridge's stale hold)
@@ -62,7 +66,8 @@ class HwBridgeOptions:
 
     mode: str = option("realtime", "realtime (a robot) or lockstep (sim-to-sim against the simulated robot "
                        "in lockstep only)", choices=CLOCK_MODES)
-    lowcmd_rate: float = option(500.0, "Hz: lowcmd stream (realtime); the G1 expects 500", lo=50.0, hi=2000.0)
+    lowcmd_rate: float = option(1.0 / CONTROL_PERIOD_S, "Hz: the lowcmd stream when no policy target is new "
+                                "(realtime); a new policy target is sent at once", lo=10.0, hi=2000.0)
     control_period: float = option(CONTROL_PERIOD_S, "s of robot time between /g1/state publications",
                                    lo=0.002, hi=1.0)
     dry_run: bool = option(False, "publish every command on lowcmd/dry_run instead of lowcmd (commands nothing)")
@@ -70,7 +75,8 @@ class HwBridgeOptions:
     policy_on_reset: bool = option(True, "with sim_reset: a served reset goes on to POLICY (else HOLD the pose)")
     stand_up_s: float = option(3.0, "s: the stand-up interpolation to the default pose", lo=0.1, hi=30.0)
     max_tilt_rad: float = option(0.8, "pelvis tilt beyond which the motors are damped", lo=0.05, hi=1.5)
-    stale_periods: int = option(3, "lowstate older than this many lowcmd periods -> damping", lo=1, hi=100)
+    stale_s: float = option(3 * CONTROL_PERIOD_S, "s: lowstate older than this -> damping (3 control periods)",
+                            lo=0.002, hi=1.0)
     policy_timeout_s: float = option(0.1, "no policy target for this long -> HOLD", lo=0.01, hi=5.0)
     damping_kd: float = option(8.0, "kd of the damping phase (kp 0)", lo=0.0, hi=20.0)
     gain_set: str = option("stiff", "gains of stand-up and hold (robot table gain set)")
@@ -83,15 +89,16 @@ class HwBridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("g1_hw_bridge")
         a = self.args = declare_options(self, HwBridgeOptions)
-        period = 1.0 / a.lowcmd_rate
-        self.safety = SafetyStateMachine(SafetyConfig(period_s=period, stale_periods=a.stale_periods,
+        self.safety = SafetyStateMachine(SafetyConfig(stale_s=a.stale_s,
                                                       max_tilt_rad=a.max_tilt_rad, damping_kd=a.damping_kd,
                                                       stand_up_s=a.stand_up_s, gain_set=a.gain_set,
                                                       policy_timeout_s=a.policy_timeout_s))
         self.lock = threading.RLock()
         self.lockstep = a.mode == "lockstep"
         self.state_every_ms = max(1, round(a.control_period * 1e3))
-        self.lowcmd_msg = LowCmd()
+        # lowstate and lowcmd travel as serialized bytes (raw subscription, bytes published): decoding a LowState into
+        # rclpy's message objects cost ~440 us, a fifth of a core at 500 Hz (unitree_lowlevel.cdr)
+        self.state_codec, self.cmd_codec = LowStateCodec(), LowCmdCodec()
         self.mode_machine = 0
         self.epoch = 0               # the simulated robot's reset epoch that states must carry (sim_reset)
         self.reset_count = 0
@@ -110,6 +117,9 @@ class HwBridgeNode(Node):
         self.lowstates = 0
         self.refused_targets = 0
         self.state_to_lowcmd: list[float] = []  # s: /g1/state published -> first lowcmd carrying its answer
+        self.state_to_lowcmd_at: list[float] = []  # monotonic time of each such lowcmd
+        self.lowcmd_gaps: list[float] = []      # s between lowcmds (realtime): the command stream's period
+        self._last_send: float | None = None
         self.lowstate_gaps: list[float] = []    # s between lowstate arrivals (realtime): the link's jitter
         self._last_arrival: float | None = None
         self._state_wall: dict[int, float] = {}
@@ -121,7 +131,7 @@ class HwBridgeNode(Node):
         # milliseconds per callback); services, whose reset waits for the simulated robot's answer, on a second
         # node with a multi-threaded executor, so the data path never waits behind them
         qos = lambda name: TOPICS[name].qos(a.mode)  # noqa: E731
-        self.create_subscription(LowState, "lowstate", self.on_lowstate, qos("lowstate"))
+        self.create_subscription(LowState, "lowstate", self.on_lowstate, qos("lowstate"), raw=True)
         self.create_subscription(JointTargets, "/g1/joint_targets", self.on_targets, qos("/g1/joint_targets"))
         # lowcmd is written reliable (keep last 1 in realtime): a reliable writer matches a robot's reader of
         # either reliability, a best-effort one would not match a reliable reader at all
@@ -151,7 +161,8 @@ class HwBridgeNode(Node):
         sn.create_timer(0.5, self.publish_diagnostics, callback_group=services)
         self.sender = None if self.lockstep else threading.Thread(target=self._send_loop, name="lowcmd", daemon=True)
         self.get_logger().info(
-            f"G1 hardware bridge up: mode={a.mode}, lowcmd {a.lowcmd_rate:.0f} Hz"
+            f"G1 hardware bridge up: mode={a.mode}, lowcmd on every policy target and at {a.lowcmd_rate:.0f} Hz "
+            f"otherwise, stale lowstate after {a.stale_s * 1e3:.0f} ms"
             f"{' (DRY RUN: lowcmd/dry_run, nothing is sent to the robot)' if a.dry_run else ''}, "
             f"phase {self.safety.phase.name}, /g1/reset {'-> /g1/sim/reset' if a.sim_reset else 'refused (real robot)'}")
 
@@ -163,9 +174,14 @@ class HwBridgeNode(Node):
         return time.monotonic()
 
     # ------------------------------------------------------------------ inputs
-    def on_lowstate(self, msg: LowState) -> None:
+    def on_lowstate(self, raw: bytes) -> None:
         with self.lock:
-            if not lowstate_crc_ok(msg):
+            try:
+                v, crc_ok = self.state_codec.decode(raw)
+            except ValueError as e:  # not a LowState's bytes: refused like a wrong CRC
+                v, crc_ok = None, False
+                self.get_logger().error(f"lowstate refused: {e}")
+            if not crc_ok:
                 self.crc_errors += 1
                 if self.crc_errors in (1, 10, 100) or self.crc_errors % 1000 == 0:
                     self.get_logger().error(f"lowstate with a wrong CRC refused ({self.crc_errors} so far)")
@@ -175,7 +191,6 @@ class HwBridgeNode(Node):
                 if self._last_arrival is not None and len(self.lowstate_gaps) < 1_000_000:
                     self.lowstate_gaps.append(now - self._last_arrival)
                 self._last_arrival = now
-            v = read_lowstate(msg)
             if self.args.sim_reset and v.epoch < self.epoch:
                 self.stale_epoch += 1  # a state of the pose a reset replaced, in flight while it happened
                 return
@@ -246,6 +261,8 @@ class HwBridgeNode(Node):
                     (stamp_ms == self.waiting_tick or (msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0)):
                 self.waiting_tick = None
                 self.send_command()
+            elif not self.lockstep:
+                self.send_command()  # the robot gets the policy's answer now, not at the stream's next tick
 
     def on_phase(self, req: SetPhase.Request, res: SetPhase.Response) -> SetPhase.Response:
         with self.lock:
@@ -305,12 +322,17 @@ class HwBridgeNode(Node):
         if self.view is None:
             return  # never command a robot we have not heard from (mode_machine unknown)
         cmd = self.safety.command(self._now())
-        fill_lowcmd(self.lowcmd_msg, cmd, self.mode_machine)
-        self.pub_lowcmd.publish(self.lowcmd_msg)
+        self.pub_lowcmd.publish(self.cmd_codec.encode(cmd, self.mode_machine))
         self.lowcmds += 1
+        if not self.lockstep:
+            now = time.perf_counter()
+            if self._last_send is not None and len(self.lowcmd_gaps) < 1_000_000:
+                self.lowcmd_gaps.append(now - self._last_send)
+            self._last_send = now
         self.last_sent_phase = self.safety.phase
         if self._answer_wall is not None:
             self.state_to_lowcmd.append(time.perf_counter() - self._answer_wall)
+            self.state_to_lowcmd_at.append(time.monotonic())
             self._answer_wall = None
 
     def publish_state(self) -> None:
@@ -369,6 +391,8 @@ class HwBridgeNode(Node):
 
     # ------------------------------------------------------------------ realtime stream
     def _send_loop(self) -> None:
+        """The command stream's floor: a lowcmd whenever none went out for a period (stand-up, hold, damping, a late
+        policy); in POLICY the policy's targets are sent as they arrive (``on_targets``)."""
         self.get_logger().info(f"lowcmd thread: {raise_thread_priority(parse_priority(str(self.args.rt_priority)))}")
         period = 1.0 / self.args.lowcmd_rate
         due = time.perf_counter()
@@ -381,7 +405,13 @@ class HwBridgeNode(Node):
                 due = time.perf_counter()  # a stall: carry on from now, never a burst of stale commands
             with self.lock:
                 self._apply_placed()
-                self.send_command()
+                last = self._last_send
+                # in POLICY the policy's targets are the clock: fill in only for one that is a quarter period late
+                wait = 1.25 * period if self.safety.phase == Phase.POLICY else 0.9 * period
+                if last is None or time.perf_counter() - last >= wait:
+                    self.send_command()
+                else:
+                    due = last + wait - period  # wake when the newest command is `wait` old (due += period above)
                 self._phase_changed()
 
     def _apply_placed(self) -> None:
@@ -405,6 +435,12 @@ class HwBridgeNode(Node):
                 "refused_targets": self.refused_targets, "stale_epoch_states": self.stale_epoch,
                 "phase": self.safety.phase.name, "faults": [f"{t:.3f}: {w}" for t, w in self.safety.faults],
                 "state_to_lowcmd": percentiles_ms(self.state_to_lowcmd),
+                "state_to_lowcmd_samples": [[round(t, 4), round(1e3 * d, 3)]
+                                            for t, d in zip(self.state_to_lowcmd_at, self.state_to_lowcmd)],
+                "lowcmd_period": percentiles_ms(self.lowcmd_gaps), "lowcmd_rate_hz": self.args.lowcmd_rate,
+                "stale_s": self.args.stale_s,
+                # a command stream gap beyond 1.5 periods: a command the robot did not get in time
+                "missed_lowcmds": int(np.sum(np.asarray(self.lowcmd_gaps) > 1.5 / self.args.lowcmd_rate)),
                 "lowstate_gap": percentiles_ms(self.lowstate_gaps)}
 
 
@@ -415,7 +451,8 @@ def type_of(topic: str):
 def main(argv: list[str] | None = None) -> int:
     def build(_args) -> Spin:
         node = HwBridgeNode()
-        notes = [] if node.lockstep else [*prepare_process(node.args.cpus or None), freeze_heap()]
+        notes, setup = ([], None) if node.lockstep else \
+            robot_side_placement(node.args.cpus or None, parse_priority(str(node.args.rt_priority)))
         node.start()
 
         def on_stop() -> int:
@@ -424,7 +461,7 @@ def main(argv: list[str] | None = None) -> int:
             write_stats(node.args.stats_out, stats)
             return 0
         return Spin([(node, SingleThreadedExecutor()), (node.service_node, MultiThreadedExecutor(num_threads=2))],
-                    on_stop=on_stop, notes=notes)
+                    on_stop=on_stop, notes=notes, thread_setup=(setup, None))
     return run_node("g1_hw_bridge", build, argv)
 
 

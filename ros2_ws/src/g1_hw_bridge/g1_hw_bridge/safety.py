@@ -5,7 +5,7 @@ Phases follow Unitree's deployment practice (zero torque -> damping -> a timed i
 
 * the bridge starts in DAMPING (kp 0, kd ``damping_kd``): a restarted bridge never resumes a policy;
 * phase changes are requested (a service in the node) and only along the allowed edges; anything may go to
-  DAMPING, and every fault does: ``lowstate`` stale for more than ``stale_periods`` command periods, tilt beyond
+  DAMPING, and every fault does: ``lowstate`` older than ``stale_s`` (3 control periods), tilt beyond
   ``max_tilt_rad``, an estimated joint torque beyond the motor's effort limit, a non-finite value anywhere in the
   state, or a policy target that is non-finite or outside the joint limits (such a target is never sent);
 * every command is clamped: positions to the joint limits, gains to [0, ``max_kp``] / [0, ``max_kd``], the
@@ -23,8 +23,9 @@ from enum import IntEnum
 
 import numpy as np
 
-from g1_robot import NUM_JOINTS, robot_table
+from g1_robot import CONTROL_PERIOD_S, NUM_JOINTS, robot_table
 from styleg1_common.geometry import tilt_wxyz
+from unitree_lowlevel.lowlevel import MotorCommand  # noqa: F401  (what command() returns)
 
 
 class Phase(IntEnum):
@@ -42,8 +43,7 @@ ALLOWED = {Phase.ZERO_TORQUE: {Phase.DAMPING}, Phase.DAMPING: {Phase.ZERO_TORQUE
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    period_s: float = 0.002          # lowcmd period (the G1's 500 Hz)
-    stale_periods: int = 3           # lowstate older than this many periods -> DAMPING
+    stale_s: float = 3 * CONTROL_PERIOD_S  # lowstate older than this (s) -> DAMPING: 3 control periods
     max_tilt_rad: float = 0.8        # pelvis z axis this far from vertical -> DAMPING
     torque_margin: float = 1.0       # |tau_est| beyond margin x effort limit -> DAMPING
     damping_kd: float = 8.0
@@ -52,18 +52,6 @@ class SafetyConfig:
     max_kp: float = 500.0
     max_kd: float = 20.0
     policy_timeout_s: float = 0.1    # no policy target for this long -> HOLD
-
-
-@dataclass
-class MotorCommand:
-    """One command for the 29 joints (robot table order); ``enable`` False = motors off (zero torque)."""
-
-    q: np.ndarray
-    dq: np.ndarray
-    tau: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    enable: bool = True
 
 
 @dataclass
@@ -157,7 +145,7 @@ class SafetyStateMachine:
     def command(self, t: float) -> MotorCommand:
         """The command to send at time ``t`` (also checks the lowstate's age)."""
         if self.state_t is not None and self.phase != Phase.DAMPING and \
-                t - self.state_t > self.cfg.stale_periods * self.cfg.period_s + 1e-9:
+                t - self.state_t > self.cfg.stale_s + 1e-9:
             self.fault(t, f"lowstate stale for {1e3 * (t - self.state_t):.1f} ms")
         z = np.zeros(NUM_JOINTS)
         if self.phase == Phase.ZERO_TORQUE:

@@ -3,9 +3,11 @@
 It stands where a real robot stands in the graph, so the hardware bridge (``g1_hw_bridge``) is exercised end to
 end without one: each motor runs the driver's PD law from its ``LowCmd`` entry, tau = kp (q* - q) + kd (dq* - dq)
 + tau_ff, clipped to the effort limit (MuJoCo position actuators with the command's gains, at ``pd_rate``);
-``mode 0`` is a motor without torque; a command whose CRC does not match is ignored, as the robot ignores it;
-no command for 3 ``lowstate`` periods holds the last pose with damping (``G1Sim``'s stale hold, the driver's
-timeout). ``lowstate`` carries the joint encoders (table joint i in motor slot ``UNITREE_MOTOR_INDEX``), the
+``mode 0`` is a motor without torque; a command whose CRC does not match is ignored, as the robot ignores it.
+Between commands each motor holds the last ``LowCmd``'s targets and gains at the physics rate, as the G1's drivers
+do, so the command rate (the hardware bridge's: once per control period) is measured as it would act on a robot;
+no command for ``command_timeout_s`` holds the last pose with damping (``G1Sim``'s stale hold: a lost link in the
+simulation, not a rule of the robot's). ``lowstate`` carries the joint encoders (table joint i in motor slot ``UNITREE_MOTOR_INDEX``), the
 pelvis IMU, the millisecond ``tick`` since the last reset and, in ``reserve[0]``, the reset epoch.
 
 What only a simulator has is on topics of its own, as on the direct bridge: ``/g1/ground_truth``,
@@ -30,8 +32,6 @@ from rosgraph_msgs.msg import Clock
 from style_msgs.srv import Perturb, ResetSim
 from unitree_hg.msg import LowCmd, LowState
 
-from g1_hw_bridge.crc import lowcmd_crc
-from g1_hw_bridge.lowlevel import fill_lowstate, read_lowcmd
 from g1_robot import CONTROL_PERIOD_S
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.node import apply_perturb, apply_reset
@@ -40,9 +40,10 @@ from styleg1_common.geometry import rpy_from_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import ground_truth_messages, tf_message, to_stamp
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import (RT_PRIORITY_HELP, freeze_heap, parse_priority, percentiles_ms, prepare_process,
-                                   raise_thread_priority, write_stats)
+from styleg1_ros.realtime import (RT_PRIORITY_HELP, parse_priority, percentiles_ms, raise_thread_priority,
+                                   robot_side_placement, write_stats)
 from styleg1_ros.run import Spin, run_node
+from unitree_lowlevel.cdr import LowCmdCodec, LowStateCodec
 
 MODE_MACHINE = 5  # the machine type a simulated G1 reports; the bridge echoes whatever the robot sends
 
@@ -58,6 +59,8 @@ class UnitreeSimOptions:
     truth_period: float = option(CONTROL_PERIOD_S, "s of simulated time between ground-truth publications",
                                  lo=0.002, hi=1.0)
     gain_set: str = option("stiff", "gains of the initial hold (robot table gain set)")
+    command_timeout_s: float = option(0.25, "s without a lowcmd before the simulated motors hold with damping (the "
+                                      "commands' targets are held until then)", lo=0.004, hi=10.0)
     randomize_seed: int = option(-1, ">= 0: domain randomisation draw", lo=-1, hi=2**31 - 1)
     rt_priority: str = option("auto", RT_PRIORITY_HELP.format(thread="physics"), dynamic=True)
     stats_out: Path | None = option(None, "write the link figures (JSON) at exit")
@@ -69,14 +72,17 @@ class UnitreeSimNode(Node):
         a = self.args = declare_options(self, UnitreeSimOptions)
         self.lock = threading.RLock()
         self.sim = G1Sim(SimConfig(model=ModelConfig(timestep=1.0 / a.pd_rate, gain_set=a.gain_set),
-                                   control_period=1.0 / a.lowstate_rate))
+                                   control_period=1.0 / a.lowstate_rate,
+                                   stale_periods=max(1, round(a.command_timeout_s * a.lowstate_rate))))
         if a.randomize_seed >= 0:
             self.sim.randomize(a.randomize_seed)
         self.steps_per_state = max(1, round(1.0 / (a.lowstate_rate * self.sim.dt)))
         self.truth_every = max(1, round(a.truth_period / self.sim.dt))
         qos = lambda name: TOPICS[name].qos(a.mode)  # noqa: E731
         self.pub_lowstate = self.create_publisher(LowState, "lowstate", qos("lowstate"))
-        self.create_subscription(LowCmd, "lowcmd", self.on_lowcmd, qos("lowcmd"))
+        # serialized bytes both ways (unitree_lowlevel.cdr): no message objects at 500 Hz
+        self.state_codec, self.cmd_codec = LowStateCodec(), LowCmdCodec()
+        self.create_subscription(LowCmd, "lowcmd", self.on_lowcmd, qos("lowcmd"), raw=True)
         self.pub_gt = self.create_publisher(TOPICS["/g1/ground_truth"].msg_class(), "/g1/ground_truth",
                                             qos("/g1/ground_truth"))
         self.pub_contacts = self.create_publisher(TOPICS["/g1/contacts"].msg_class(), "/g1/contacts",
@@ -85,7 +91,6 @@ class UnitreeSimNode(Node):
         self.pub_tf = self.create_publisher(TOPICS["/tf"].msg_class(), "/tf", qos("/tf"))
         self.create_service(ResetSim, "/g1/sim/reset", self.on_reset)
         self.create_service(Perturb, "/g1/perturb", self.on_perturb)
-        self.state_msg = LowState()
         self.epoch = 0
         self.commands = 0
         self.commands_since_reset = 0
@@ -106,12 +111,15 @@ class UnitreeSimNode(Node):
                                f"lowstate {a.lowstate_rate:.0f} Hz")
 
     # ------------------------------------------------------------------ inputs
-    def on_lowcmd(self, msg: LowCmd) -> None:
+    def on_lowcmd(self, raw: bytes) -> None:
         with self.lock:
-            if int(msg.crc) != lowcmd_crc(msg):
+            try:
+                cmd, crc_ok = self.cmd_codec.decode(raw)
+            except ValueError:
+                crc_ok = False
+            if not crc_ok:
                 self.crc_errors += 1  # the robot ignores a command it cannot verify
                 return
-            cmd = read_lowcmd(msg)
             try:
                 self.sim.set_targets(cmd.q, cmd.dq, cmd.kp, cmd.kd, tau=cmd.tau)
             except InvalidTargets as e:
@@ -165,10 +173,9 @@ class UnitreeSimNode(Node):
     def publish_state(self) -> None:
         st = self.sim.state()
         tick = int(round(st.sim_time * 1e3))
-        fill_lowstate(self.state_msg, tick, st.joint_pos, st.joint_vel, st.joint_effort, st.imu_quat_wxyz,
-                      st.imu_gyro, st.imu_acc, rpy=rpy_from_wxyz(st.imu_quat_wxyz), epoch=self.epoch,
-                      mode_machine=MODE_MACHINE)
-        self.pub_lowstate.publish(self.state_msg)
+        self.pub_lowstate.publish(self.state_codec.encode(
+            tick, st.joint_pos, st.joint_vel, st.joint_effort, st.imu_quat_wxyz, st.imu_gyro, st.imu_acc,
+            rpy=rpy_from_wxyz(st.imu_quat_wxyz), epoch=self.epoch, mode_machine=MODE_MACHINE))
         self.lowstates += 1
         if self.args.mode == "realtime":
             now = time.perf_counter()
@@ -236,7 +243,8 @@ class UnitreeSimNode(Node):
 def main(argv: list[str] | None = None) -> int:
     def build(_args) -> Spin:
         node = UnitreeSimNode()
-        notes = [*prepare_process(), freeze_heap()] if node.args.mode == "realtime" else []
+        notes, setup = robot_side_placement(None, parse_priority(str(node.args.rt_priority))) \
+            if node.args.mode == "realtime" else ([], None)
         node.start()
 
         def on_stop() -> int:
@@ -244,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
             node.get_logger().info(f"simulated robot stopping: {json.dumps(stats)}")
             write_stats(node.args.stats_out, stats)
             return 0
-        return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop, notes=notes)
+        return Spin([(node, SingleThreadedExecutor())], on_stop=on_stop, notes=notes, thread_setup=(setup,))
     return run_node("unitree_sim", build, argv)
 
 

@@ -1,5 +1,6 @@
-"""Unitree hg ``LowState`` / ``LowCmd`` <-> the robot table's joint order, in one place for the hardware bridge
-and the simulated robot behind the same topics (messages by attribute: no rclpy here).
+"""Unitree hg ``LowState`` / ``LowCmd`` <-> the robot table's joint order, in one place below the hardware bridge and
+the simulated robot behind the same topics (messages by attribute: no rclpy here; ``unitree_lowlevel.cdr`` does the
+same on serialized bytes, without building message objects).
 
 Motor slot ``UNITREE_MOTOR_INDEX[name]`` of the 35 carries table joint ``name``; the six slots the G1 does not
 use get ``mode 0`` and zeros in a command and are ignored in a state. ``LowState.reserve[0]`` is the simulated
@@ -14,8 +15,19 @@ import numpy as np
 
 from g1_robot import JOINT_NAMES, UNITREE_MOTOR_INDEX
 
-from g1_hw_bridge.crc import N_MOTORS, lowstate_crc, sign_lowcmd
-from g1_hw_bridge.safety import MotorCommand
+from unitree_lowlevel.crc import N_MOTORS, lowstate_crc, sign_lowcmd
+
+@dataclass
+class MotorCommand:
+    """One command for the 29 joints (robot table order); ``enable`` False = motors off (zero torque)."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    enable: bool = True
+
 
 SLOTS = np.array([UNITREE_MOTOR_INDEX[n] for n in JOINT_NAMES], dtype=np.int64)  # table joint i -> motor slot
 MODE_ENABLE = 1
