@@ -7,7 +7,7 @@ PYTEST_ARGS ?=
 .PHONY: soak
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
-	train-content-experts distill-content evaluate-tracker-contents train-content-sp stylized-test-refs \
+	train-content-experts distill-content evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts \
 	evaluate-tracker-table3 evaluate-tracker-walks
 
 help:
@@ -87,6 +87,20 @@ train-content-experts: references
 	@$(ENV) && $(CONTENT_TRAIN) --content-cluster run --out models/tracker/content_experts/run && \
 		$(CONTENT_TRAIN) --content-cluster gesture --out models/tracker/content_experts/gesture
 
+# the path half of tracking (anchor observation from the leg-odometry estimate, anchor rewards): one PPO expert per
+# content cluster warm-started from that cluster's PPO checkpoint (the new input columns zero, the critic warmed up
+# first), resumed from its own checkpoint on a rerun; ANCHOR_ITERS more iterations per call
+ANCHOR_ITERS ?= 500
+ANCHOR_TRAIN = python -m training.tracker.train --refs .cache/references --split models/eval/split.json:train \
+	--num-envs 192 --save-every 10 --threads 1 --iters $(ANCHOR_ITERS) --anchor --critic-warmup 20
+train-anchor-experts: references
+	@$(ENV) && $(ANCHOR_TRAIN) --content-cluster walk --init models/tracker/walk_generalist/checkpoint.pt \
+		--out models/tracker/anchor_experts/walk && \
+		$(ANCHOR_TRAIN) --content-cluster run --init models/tracker/content_experts/run/checkpoint.pt \
+		--out models/tracker/anchor_experts/run && \
+		$(ANCHOR_TRAIN) --content-cluster gesture --init models/tracker/content_experts/gesture/checkpoint.pt \
+		--out models/tracker/anchor_experts/gesture
+
 # no --contents: every feasible reference (the clusters cover every content the filter keeps)
 distill-content: stylized-refs
 	@$(ENV) && python -m training.tracker.distill --experts models/tracker/content_experts --refs .cache/references \
@@ -122,7 +136,7 @@ evaluate-tracker: references
 		--split models/eval/split.json:test --rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval_contents.json
 evaluate-tracker-contents: evaluate-tracker
 
-# sessions 1-5's record: the walk generalist on the test split's walks
+# the walk generalist's record on the test split's walks
 evaluate-tracker-walks: references
 	@$(ENV) && python -m training.tracker.evaluate --policy models/tracker/walk_generalist/policy.pt --refs .cache/references \
 		--split models/eval/split.json:test --contents walk walk-turn-left walk-turn-right \

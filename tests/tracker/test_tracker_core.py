@@ -83,6 +83,12 @@ def test_policy_layout_and_contract(tmp_path, ref):
     torch.save(blob, tmp_path / "gains.pt")
     with pytest.raises(ContractError, match="gains"):
         load_policy(tmp_path / "gains.pt")
+    # a policy trained at another control period would act at the wrong rate: refused at load
+    blob["contract"]["kp"] = [k / 2 for k in blob["contract"]["kp"]]
+    blob["contract"]["control_dt"] = 0.01
+    torch.save(blob, tmp_path / "period.pt")
+    with pytest.raises(ContractError, match="control period of 10 ms"):
+        load_policy(tmp_path / "period.pt")
 
 
 def test_each_reward_term_pays_one_for_perfect_tracking_and_less_for_its_own_error():
@@ -94,17 +100,29 @@ def test_each_reward_term_pays_one_for_perfect_tracking_and_less_for_its_own_err
     perfect = TrackingSample(q=z(29), q_ref=z(29), dq=z(29), dq_ref=z(29), root_z=z(), root_z_ref=z(),
                              roll_pitch=z(2), roll_pitch_ref=z(2), nu=z(4), nu_ref=z(4), ee_rel=z(4, 3),
                              ee_ref_rel=z(4, 3), foot_v=z(2, 2), stance=np.ones((n, 2), bool), limit_excess=z(29),
-                             action=z(29), prev_action=z(29))
+                             action=z(29), prev_action=z(29), anchor_xy=z(2), anchor_xy_ref=z(2), yaw=z(),
+                             yaw_ref=z())
     alive = np.zeros(n, bool)
-    total, terms = reward(perfect, alive)
+    weights = RewardWeights.anchored()
+    assert abs(sum(t.weight for _, t in weights.items()) - 1.0) < 1e-9
+    total, terms = reward(perfect, alive, weights)
     assert np.allclose(total, 1.0) and all(v == 1.0 for v in terms.values())
+    # the paper's table has no anchor terms: they are not computed there
+    assert "anchor_pos" not in reward(perfect, alive)[1]
     off = {"joint_pos": dict(q=z(29) + 0.1), "joint_vel": dict(dq=z(29) + 1.0), "root_pose": dict(root_z=z() + 0.05),
            "root_vel": dict(nu=z(4) + 0.3), "end_effector": dict(ee_rel=z(4, 3) + 0.05),
            "slip": dict(foot_v=z(2, 2) + 0.1), "joint_limit": dict(limit_excess=z(29) + 0.05),
-           "action_rate": dict(action=z(29) + 0.5)}
+           "action_rate": dict(action=z(29) + 0.5), "anchor_pos": dict(anchor_xy=z(2) + 0.3),
+           # a heading error is wrapped: 2 pi off is no error, pi + 0.1 off is as far as pi - 0.1
+           "anchor_heading": dict(yaw=z() + 0.4)}
     assert set(off) == set(ERRORS)
+    wrap = reward(replace(perfect, yaw=z() + 2 * np.pi), alive, weights)[1]["anchor_heading"]
+    assert abs(wrap - 1.0) < 1e-9
+    a1 = reward(replace(perfect, yaw=z() + np.pi + 0.1), alive, weights)[1]["anchor_heading"]
+    a2 = reward(replace(perfect, yaw=z() + np.pi - 0.1), alive, weights)[1]["anchor_heading"]
+    assert abs(a1 - a2) < 1e-9
     for name, change in off.items():
-        _, t = reward(replace(perfect, **change), alive)
+        _, t = reward(replace(perfect, **change), alive, weights)
         assert t[name] < 1.0 and all(v == 1.0 for k, v in t.items() if k != name), (name, t)
     assert reward(perfect, np.ones(n, bool))[1]["alive"] == 0.0
 
@@ -264,12 +282,28 @@ def test_clusters_over_every_content_by_label_then_by_motion(ref):
     bow = dc_replace(moving, reference_id="ref-dataset-1_bow_old_001")
     assert cluster_for_experts(bow, {"walk": 0, "gesture": 0, "run": 0}) == "gesture"
     assert cluster_for_experts(bow, {"straight": 0, "turning": 0}) == "straight"  # the walking-only experts
-    rows = [{"reference": "ref-dataset-1_bow_old_001", "success": s, "tracking_error": 0.02} for s in (True, False)]
-    rows.append({"reference": "ref-dataset-2_run_active_003", "success": True, "tracking_error": 0.04})
+    from styleg1_common.path import path_following
+
+    bow_path = path_following(np.zeros((2, 3)), np.array([[0, 0, 0], [0.1, 0, 0]]))  # in place: no path figures
+    rows = [{"reference": "ref-dataset-1_bow_old_001", "success": s, "tracking_error": 0.02, "path": bow_path,
+             "estimate_error_m": 0.1} for s in (True, False)]
+    # a run 4 m straight ahead, the robot 3 m of it veering 10 degrees left, and 4.3 m straight
+    a = np.radians(10.0)
+    for end in ([3 * np.cos(a), 3 * np.sin(a), 0], [4.3, 0, 0]):
+        rows.append({"reference": "ref-dataset-2_run_active_003", "success": True, "tracking_error": 0.04,
+                     "path": path_following(np.array([[0, 0, 0], [4.0, 0, 0]]), np.array([[0, 0, 0], end])),
+                     "estimate_error_m": 0.3})
     per = per_content(rows)
-    assert per["bow"] == {"cluster": "gesture", "rollouts": 2, "references": 1, "success_rate": 0.5,
-                          "tracking_error": pytest.approx(0.02)}
+    bow = dict(per["bow"])
+    assert bow.pop("path")["travelling"] == 0
+    assert bow == {"cluster": "gesture", "rollouts": 2, "references": 1, "success_rate": 0.5,
+                   "tracking_error": pytest.approx(0.02), "estimate_error_m_median": pytest.approx(0.1)}
     assert per["run"]["success_rate"] == 1.0
+    run = per["run"]["path"]
+    assert run["travelling"] == 2 and run["displacement_ratio_median"] == pytest.approx((0.75 + 1.075) / 2)
+    assert run["within_10pct"] == 0.5 and run["heading_error_deg_median"] == pytest.approx(5.0)
+    end_a = np.hypot(3 * np.cos(a) - 4, 3 * np.sin(a)) / 4
+    assert run["end_point_error_per_m_median"] == pytest.approx((end_a + 0.075) / 2)
     assert content_table(per).splitlines()[2].startswith("| bow | gesture | 1 | 2 | 50.0 %")
 
 

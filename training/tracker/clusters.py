@@ -8,7 +8,7 @@ placed by its root path and its arm energy:
 - turning: the heading changes by more than `turn_deg` overall or in any 2 s window;
 - straight: the rest.
 
-Cluster-and-distill over every content the library offers (session 10) clusters by the data's content
+Cluster-and-distill over every content the library offers clusters by the data's content
 labels instead (`CONTENT_CLUSTERS`): walking of every direction and turn, running / dashing, and the
 gestures performed in place. The labels are what a user asks for, and the three groups differ in what the
 legs do (cyclic stepping, flight phases, stance), which is what an expert specialises in. A reference

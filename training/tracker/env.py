@@ -6,8 +6,10 @@ Rewards are the paper's appendix table (weights and scales as given, `rewards.py
 with failure-weighted sampling over 1 s bins; terminations on root-height and end-effector height error
 and tilt mismatch; velocity pushes and seeded per-environment randomisation drawn from the bridge's own
 `RandomizationRanges`: foot friction, mass, inertia, motor strength, joint friction, command latency and
-sensor noise. (Until session 5 latency, joint friction and sensor noise were missing here; measured on the
-test walks without pushes, the bridge's latency alone cost the iteration-5000 policy 10 points of success.)
+sensor noise (without the bridge's latency, measured on the test walks without pushes, a policy lost 10 points of
+success). A policy that observes the anchor (``PolicyConfig.anchor``) gets its own position from the robot's state
+estimate (``tracker_node.estimator.LegOdometry``, run here on the simulated, noisy sensors as on the robot) and is
+rewarded for the true pelvis path (``RewardWeights.anchored``).
 """
 from __future__ import annotations
 
@@ -16,12 +18,13 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from g1_robot import END_EFFECTOR_BODIES, FOOT_BODIES, HAND_BODIES, NUM_JOINTS, robot_table
+from g1_robot import END_EFFECTOR_BODIES, FOOT_BODIES, HAND_BODIES, NUM_JOINTS, ROOT_BODY, robot_table
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.batch import BatchConfig, G1Batch
 from g1_sim_bridge.randomization import RandomizationRanges
 from styleg1_common.geometry import (gravity_in_base_wxyz, quat_mul, quat_to_matrix_wxyz, random_small_rotation,
-                                     rpy_from_wxyz, xyzw_to_wxyz, yaw_frame_wxyz)
+                                     rpy_from_wxyz, xyzw_to_wxyz, yaw_frame_wxyz, yaw_from_wxyz)
+from tracker_node.estimator import LegOdometry, sole_points
 from tracker_node.policy import PolicyConfig, ProprioHistory, action_to_target, assemble, proprio_frame
 from tracker_node.reference import ReferenceBank
 from training.tracker.rewards import RewardWeights, TrackingSample, reward
@@ -60,8 +63,13 @@ class TrackingEnv:
                                                          jacobian=cfg.jacobian)))
         m = self.sim.model
         self.xpos = self.sim.batch.bind("xpos")
+        self.xmat = self.sim.batch.bind("xmat")
+        self.sensordata = self.sim.batch.bind("sensordata")
+        self.acc_adr = self.sim.idx.acc_adr
         self.ee_ids = np.array([m.body(b).id for b in END_EFFECTOR_BODIES[:4]])  # feet + hands
         self.foot_ids = np.array([m.body(b).id for b in FOOT_BODIES])
+        self.root_id = m.body(ROOT_BODY).id
+        self.odometry = LegOdometry(self.n, control_dt=self.pcfg.control_dt)
         assert tuple(END_EFFECTOR_BODIES[:4]) == (*FOOT_BODIES, *HAND_BODIES)
         self.qadr, self.dadr = self.sim.idx.qpos_adr, self.sim.idx.dof_adr
         self.rng = np.random.default_rng(cfg.seed)
@@ -121,6 +129,7 @@ class TrackingEnv:
         self.sim.ctrl[np.ix_(ids, self.sim.idx.actuator_ids)] = q
         self.sim.batch.forward(ids)
         self.prev_action[ids] = 0.0
+        self.odometry.reset(ids, pos, yaw_from_wxyz(quat))
         self.history.reset(ids, self._proprio(ids))
         self.next_push[ids] = self.t[ids] + self.rng.uniform(*self.cfg.push_interval_s, len(ids))
         self.prev_foot_xy[ids] = self.xpos[ids][:, self.foot_ids, :2]
@@ -128,8 +137,10 @@ class TrackingEnv:
         self.episode_len[ids] = 0
 
     # ------------------------------------------------------------------ observation
-    def _proprio(self, ids: np.ndarray | slice = slice(None)) -> np.ndarray:
-        """What the policy senses; with randomisation on, with the bridge's sensor noise (`G1Sim.state`)."""
+    def _proprio(self, ids: np.ndarray | None = None) -> np.ndarray:
+        """What the policy senses; with randomisation on, with the bridge's sensor noise (`G1Sim.state`). The state
+        estimate is updated from the same sensed orientation."""
+        ids = np.arange(self.n) if ids is None else ids
         qp, qv = self.sim.qpos[ids], self.sim.qvel[ids]
         quat, gyro, q, dq = qp[:, 3:7], qv[:, 3:6], qp[:, self.qadr], qv[:, self.dadr]
         if self.cfg.randomize:
@@ -139,10 +150,21 @@ class TrackingEnv:
             gyro = gyro + r.normal(0.0, R.gyro_noise, gyro.shape)
             if R.orientation_noise > 0:
                 quat = quat_mul(quat, random_small_rotation(r, n, R.orientation_noise))
+        # the feet relative to the pelvis in its frame: what forward kinematics of the joints gives the robot
+        rot = quat_to_matrix_wxyz(qp[:, 3:7])
+        xp = self.xpos[ids]
+        soles = sole_points(xp[:, self.foot_ids], self.xmat[ids][:, self.foot_ids].reshape(-1, 2, 3, 3))
+        feet_b = np.einsum("nji,nkj->nki", rot, soles - xp[:, None, self.root_id])
+        acc = self.sensordata[ids][:, self.acc_adr:self.acc_adr + 3]
+        if self.cfg.randomize:
+            acc = acc + self.rng.normal(0.0, self.cfg.ranges.acc_noise, acc.shape)
+        self.odometry.update(feet_b, quat, ids, acc=acc)
         return proprio_frame(quat, gyro, q, dq, self.prev_action[ids], self.table.default_pose).astype(np.float32)
 
     def observe(self) -> np.ndarray:
-        return assemble(self.history, self.bank.preview(self.ref_idx, self.t), self.pcfg)
+        anchor = self.bank.anchor(self.ref_idx, self.t, self.odometry.xy, self.odometry.yaw) if self.pcfg.anchor \
+            else None
+        return assemble(self.history, self.bank.preview(self.ref_idx, self.t), self.pcfg, anchor)
 
     # ------------------------------------------------------------------ step
     def step(self, action: np.ndarray):
@@ -213,7 +235,8 @@ class TrackingEnv:
         sample = TrackingSample(
             q=q, q_ref=q_ref, dq=dq, dq_ref=dq_ref, root_z=qp[:, 2], root_z_ref=pos_ref[:, 2], roll_pitch=rp,
             roll_pitch_ref=rp_ref, nu=nu, nu_ref=nu_ref, ee_rel=ee_rel, ee_ref_rel=ee_ref_rel, foot_v=foot_v,
-            stance=stance, limit_excess=lim, action=action, prev_action=self.prev_action)
+            stance=stance, limit_excess=lim, action=action, prev_action=self.prev_action,
+            anchor_xy=qp[:, 0:2], anchor_xy_ref=pos_ref[:, :2], yaw=yaw_from_wxyz(quat), yaw_ref=yaw_from_wxyz(quat_ref))
         g, g_ref = gravity_in_base_wxyz(quat), gravity_in_base_wxyz(quat_ref)
         ee_world_dz = np.abs(ee[:, :, 2] - ee_ref[:, :, 2]).max(-1)
         terminated = (np.abs(qp[:, 2] - pos_ref[:, 2]) > self.cfg.root_height_error) | \

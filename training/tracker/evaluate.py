@@ -5,7 +5,10 @@
 
 Each rollout uses the deployed controller (`tracker_node.controller`, the node's own code) against
 `G1Sim` with capsule feet at 1 kHz, a seeded domain-randomisation draw and velocity pushes every 1-3 s.
-Success = the reference ran to its end with no fall, no divergence and no safety stop. ``--policy`` may
+Success = the reference ran to its end with no fall, no divergence and no safety stop. Per content it also reports
+the path (``styleg1_common.path``, medians over the rollouts whose reference travels at least 0.5 m: displacement
+ratio, the share of rollouts within +-10 % of the reference's displacement, |heading error|, end-point error per
+metre of travel) and the error of the robot's own position estimate (``tracker_node.estimator``) at the end. ``--policy`` may
 also be a folder of cluster experts (``<cluster>/policy.pt``, paper table 3's SE-only): each reference is then
 tracked by the expert of its cluster (`training.tracker.clusters`), i.e. with oracle expert selection. Prints
 `sim_success_rate` and `tracking_error` and writes a JSON with every rollout.
@@ -26,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.path import summarise as summarise_path
 from tracker_node.offline import RolloutConfig, run_rollout
 
 
@@ -143,16 +147,33 @@ def per_content(results: list[dict]) -> dict[str, dict]:
         out[c] = {"cluster": CONTENT_TO_CLUSTER.get(c, ""), "rollouts": len(rs),
                   "references": len({r["reference"] for r in rs}),
                   "success_rate": float(np.mean([r["success"] for r in rs])),
-                  "tracking_error": float(np.mean([r["tracking_error"] for r in rs]))}
+                  "tracking_error": float(np.mean([r["tracking_error"] for r in rs])),
+                  "path": summarise_path([r.get("path", {}) for r in rs]),
+                  "estimate_error_m_median": float(np.median([r.get("estimate_error_m", np.nan) for r in rs]))}
     return out
+
+
+def overall_path(results: list[dict]) -> dict:
+    """The path medians over every travelling rollout."""
+    return summarise_path([r.get("path", {}) for r in results])
 
 
 def content_table(per: dict[str, dict]) -> str:
     """The per-content rows as a markdown table, worst first."""
-    lines = ["| content | cluster | references | rollouts | success | tracking error |", "| --- | --- | --- | --- | --- | --- |"]
+    lines = ["| content | cluster | references | rollouts | success | tracking error | displacement ratio | within "
+             "±10 % | heading error | end-point error per m | estimate error |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+
+    def f(x, fmt):
+        return "–" if x is None or not np.isfinite(x) else format(x, fmt)
+
     for c, v in sorted(per.items(), key=lambda kv: kv[1]["success_rate"]):
+        p = v.get("path", {})
         lines.append(f"| {c} | {v['cluster']} | {v['references']} | {v['rollouts']} | {100 * v['success_rate']:.1f} % "
-                     f"| {v['tracking_error']:.4f} |")
+                     f"| {v['tracking_error']:.4f} | {f(p.get('displacement_ratio_median'), '.2f')} "
+                     f"| {f(100 * p.get('within_10pct', np.nan), '.0f')} % | {f(p.get('heading_error_deg_median'), '.1f')}° "
+                     f"| {f(p.get('end_point_error_per_m_median'), '.2f')} m "
+                     f"| {f(v.get('estimate_error_m_median'), '.2f')} m |")
     return "\n".join(lines)
 
 
@@ -176,7 +197,7 @@ def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int 
     for r in results:
         reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
     return {"sim_success_rate": sr, "tracking_error": err, "rollouts": len(results), "references": len(refs),
-            "reasons": reasons, "per_content": per_content(results), "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
+            "reasons": reasons, "per_content": per_content(results), "path": overall_path(results), "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
             "policy_sha": policy_fingerprint(policy), "without": list(without),
             "training_physics": training_physics, "results": results}
 
@@ -221,6 +242,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"sim_success_rate: {out['sim_success_rate']:.4f} ({out['rollouts']} rollouts on {out['references']} references)")
     print(f"tracking_error: {out['tracking_error']:.4f} (mean normalised joint deviation)")
     print(f"reasons: {out['reasons']}")
+    p = out["path"]
+    print(f"path ({p['travelling']} travelling rollouts): displacement ratio median {p['displacement_ratio_median']:.3f}, "
+          f"within +-10 % {100 * p['within_10pct']:.0f} %, |heading error| median {p['heading_error_deg_median']:.1f} deg, "
+          f"end-point error per m median {p['end_point_error_per_m_median']:.3f}")
     print(content_table(out["per_content"]))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

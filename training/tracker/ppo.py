@@ -100,7 +100,9 @@ class PPO:
         else:
             self.policy.norm.update(x)
 
-    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    def update(self, batch: dict[str, torch.Tensor], actor: bool = True) -> dict[str, float]:
+        """Clipped PPO epochs over the batch. ``actor`` False: the value function alone (the policy and its learning
+        rate stay as they are), a critic warm-up for a policy whose critic was never trained (a DAgger student)."""
         c = self.cfg
         N = batch["obs"].shape[0]
         if distributed.state().enabled:  # the advantages of the global batch, normalised together
@@ -121,7 +123,7 @@ class PPO:
                 pl = -torch.min(ratio * a, ratio.clamp(1 - c.clip, 1 + c.clip) * a).mean()
                 vl = (self.policy.value(batch["obs"][ix]) - batch["ret"][ix]).pow(2).mean()
                 ent = d.entropy().sum(-1).mean()
-                loss = pl + c.value_coef * vl - c.entropy * ent
+                loss = (pl - c.entropy * ent if actor else 0.0) + c.value_coef * vl
                 self.opt.zero_grad()
                 loss.backward()
                 distributed.average_gradients(self.policy)  # every rank takes the global batch's step
@@ -138,6 +140,8 @@ class PPO:
                 pls.append(pl.item())
                 vls.append(vl.item())
                 # KL-adaptive learning rate (rsl_rl style)
+                if not actor:
+                    continue
                 if kl > 2 * c.desired_kl:
                     self.lr = max(1e-5, self.lr / 1.5)
                 elif 0 < kl < c.desired_kl / 2:

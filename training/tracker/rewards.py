@@ -3,7 +3,9 @@
 Each term is ``weight * exp(-scale * error)`` with the error a function of one `TrackingSample` (what the
 robot did and what the reference asked for at the same instant, batched over environments); ``alive`` pays
 ``weight`` while not terminated. Weights and scales are the paper's appendix table "Tracking reward terms"
-(weights sum to 1).
+(weights sum to 1). ``RewardWeights.anchored()`` adds BeyondMimic's global anchor terms (pelvis position and heading
+against the reference's, in the world) for a policy that observes the anchor error, the paper's terms scaled so
+that the weights still sum to 1.
 """
 from __future__ import annotations
 
@@ -30,6 +32,18 @@ class RewardWeights:
     joint_limit: Term = Term(0.05, 10.0)
     action_rate: Term = Term(0.06, 0.05)
     alive: Term = Term(0.03, 0.0)
+    anchor_pos: Term = Term(0.0, 4.0)       # horizontal pelvis position error (m^2): std 0.5 m
+    anchor_heading: Term = Term(0.0, 4.0)   # pelvis heading error (rad^2): std 0.5 rad
+
+    @staticmethod
+    def anchored(pos: float = 0.12, heading: float = 0.08) -> "RewardWeights":
+        """The paper's terms scaled by 1 - pos - heading, plus the anchor terms with these weights."""
+        base = RewardWeights()
+        k = 1.0 - pos - heading
+        scaled = {f.name: Term(getattr(base, f.name).weight * k, getattr(base, f.name).scale) for f in fields(base)}
+        scaled["anchor_pos"] = Term(pos, base.anchor_pos.scale)
+        scaled["anchor_heading"] = Term(heading, base.anchor_heading.scale)
+        return RewardWeights(**scaled)
 
     def items(self) -> list[tuple[str, Term]]:
         return [(f.name, getattr(self, f.name)) for f in fields(self)]
@@ -49,6 +63,8 @@ class TrackingSample:
     stance: np.ndarray                              # (N,2) reference stance mask
     limit_excess: np.ndarray                        # (N,29) rad beyond the joint limits
     action: np.ndarray; prev_action: np.ndarray     # (N,29)
+    anchor_xy: np.ndarray; anchor_xy_ref: np.ndarray  # (N,2) pelvis position in the world (true, not estimated)
+    yaw: np.ndarray; yaw_ref: np.ndarray            # (N,) pelvis heading
 
 
 def joint_pos(s: TrackingSample) -> np.ndarray:
@@ -84,8 +100,17 @@ def action_rate(s: TrackingSample) -> np.ndarray:
     return np.sum((s.action - s.prev_action) ** 2, -1)
 
 
+def anchor_pos(s: TrackingSample) -> np.ndarray:
+    return np.sum((s.anchor_xy - s.anchor_xy_ref) ** 2, -1)
+
+
+def anchor_heading(s: TrackingSample) -> np.ndarray:
+    return np.angle(np.exp(1j * (s.yaw - s.yaw_ref))) ** 2
+
+
 ERRORS: dict[str, Callable[[TrackingSample], np.ndarray]] = {
-    f.__name__: f for f in (joint_pos, joint_vel, root_pose, root_vel, end_effector, slip, joint_limit, action_rate)
+    f.__name__: f for f in (joint_pos, joint_vel, root_pose, root_vel, end_effector, slip, joint_limit, action_rate,
+                            anchor_pos, anchor_heading)
 }
 
 
@@ -95,6 +120,8 @@ def reward(s: TrackingSample, terminated: np.ndarray, weights: RewardWeights = R
     total = np.zeros(terminated.shape[0])
     terms = {}
     for name, t in weights.items():
+        if t.weight == 0.0:
+            continue
         r = (~terminated).astype(float) if name == "alive" else np.exp(-t.scale * ERRORS[name](s))
         total += t.weight * r
         terms[name] = float(r.mean())

@@ -5,7 +5,7 @@
 Every `--save-every` iterations the run folder gets `checkpoint.pt` (policy, optimiser, normaliser,
 sampler state, iteration) and `policy.pt` (the deployable policy with its contract); `curves.csv` grows
 one row per iteration and `curves.png` is redrawn. Re-running the same command resumes from
-`checkpoint.pt`, so training accumulates across sessions.
+`checkpoint.pt`, so training accumulates across runs.
 """
 from __future__ import annotations
 
@@ -24,7 +24,8 @@ import torch
 from training import distributed
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.ppo import PPO, PPOConfig
-from tracker_node.policy import PolicyConfig, TrackerPolicy, save_policy
+from tracker_node.policy import PolicyConfig, TrackerPolicy, grow_state_dict, init_new_norm_dims, save_policy
+from training.tracker.rewards import RewardWeights
 from g1_robot.reference import G1Reference
 from tracker_node.reference import ReferenceBank
 
@@ -123,7 +124,10 @@ def plot_curves(csv_path: Path, png: Path) -> None:
 def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
-          log=print, reset_std: float | None = None, init: Path | None = None) -> dict:
+          log=print, reset_std: float | None = None, init: Path | None = None, critic_warmup: int = 0) -> dict:
+    """PPO on ``refs`` into ``out`` (resumed from its checkpoint.pt); ``critic_warmup``: the run's first iterations
+    train the value function alone (at lr 1e-3), for a warm start whose critic does not know the policy (a DAgger
+    student's critic was never trained: PPO on its advantages degraded the policy's tracking)."""
     d = distributed.init(device or device_default())
     device = distributed.device_for(device or device_default())
     main_rank = d.is_main
@@ -134,8 +138,10 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
     torch.set_num_threads(1)
     bank = ReferenceBank(refs)
     # each rank its own environments: a seed of its own (rank 0 = the single-process run)
-    env_cfg = replace(EnvConfig(num_envs=num_envs, nthread=nthread, seed=seed + 1000 * d.rank, policy=policy_cfg),
-                      **(env_overrides or {}))
+    env_cfg = EnvConfig(num_envs=num_envs, nthread=nthread, seed=seed + 1000 * d.rank, policy=policy_cfg)
+    if policy_cfg.anchor:  # the path is rewarded where it is observed
+        env_cfg = replace(env_cfg, rewards=RewardWeights.anchored())
+    env_cfg = replace(env_cfg, **(env_overrides or {}))
     env = TrackingEnv(bank, env_cfg)
     policy = TrackerPolicy(policy_cfg)
     ppo = PPO(policy, ppo_cfg, device=device)
@@ -157,7 +163,13 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         # warm start (an expert or a variant fine-tuned from another run's policy): weights, normaliser and
         # that run's adaptive learning rate; iterations and samples count from zero in this run
         blob = torch.load(init, map_location=device, weights_only=True)
-        policy.load_state_dict(blob["policy"] if "policy" in blob else blob["state_dict"])
+        grown = grow_state_dict(policy, blob["policy"] if "policy" in blob else blob["state_dict"])
+        if grown:
+            # new inputs (the anchor block): zero weights, so the policy starts as the one it came from; their
+            # normalisation from the first observations
+            old_dim = int(blob.get("policy", blob.get("state_dict"))["norm.mean"].shape[0])
+            init_new_norm_dims(policy, env.observe(), old_dim)
+            log(f"[tracker] warm start grew {len(grown)} tensors: inputs {old_dim} -> {policy_cfg.obs_dim}")
         ppo.lr = float(blob.get("lr", 1e-4))
         for g in ppo.opt.param_groups:
             g["lr"] = ppo.lr
@@ -184,7 +196,15 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         t0 = time.monotonic()
         batch, obs, stats = ppo.collect(env, obs)
         t1 = time.monotonic()
-        upd = ppo.update(batch)
+        warm = it < critic_warmup
+        if warm:
+            for g in ppo.opt.param_groups:
+                g["lr"] = 1e-3
+        upd = ppo.update(batch, actor=not warm)
+        if warm:
+            for g in ppo.opt.param_groups:
+                g["lr"] = ppo.lr
+            upd["lr"] = ppo.lr
         t2 = time.monotonic()
         n = batch["obs"].shape[0] * d.world  # the global batch
         samples += n
@@ -236,8 +256,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=10)
     ap.add_argument("--no-preview", action="store_true", help="ablation: current reference frame only")
+    ap.add_argument("--anchor", action="store_true",
+                    help="observe the anchor (path and heading) error from the leg-odometry estimate and reward the "
+                         "true path (tracker_node.policy, training.tracker.rewards.RewardWeights.anchored)")
     ap.add_argument("--device", default=None)
     ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
+    ap.add_argument("--critic-warmup", type=int, default=0,
+                    help="the run's first N iterations train the value function alone (a warm start from a DAgger "
+                         "student, whose critic was never trained)")
     ap.add_argument("--init", type=Path, default=None,
                     help="warm start from another run's checkpoint.pt / policy.pt when --out has no checkpoint")
     ap.add_argument("--extra-refs", type=Path, nargs="*", default=[],
@@ -262,8 +288,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"[tracker] {len(refs)} references, {sum(r.duration for r in refs):.0f} s in total")
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
-                 PolicyConfig(use_preview=not args.no_preview), device=args.device, reset_std=args.reset_std,
-                 init=args.init)
+                 PolicyConfig(use_preview=not args.no_preview, anchor=args.anchor), device=args.device, reset_std=args.reset_std,
+                 init=args.init, critic_warmup=args.critic_warmup)
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
     return 0
 

@@ -51,6 +51,9 @@ HAND_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")
 END_EFFECTOR_BODIES = (*FOOT_BODIES, *HAND_BODIES, TORSO_BODY)
 IMU_SITE = "imu_in_pelvis"
 FOOT_SITES = ("left_foot", "right_foot")
+# heel and toe of each sole in its ankle-roll link's frame (m): the ends of the foot's collision capsules, radius
+# included; what stays on the floor in stance as the foot rolls from heel to toe (the leg odometry's contact points)
+FOOT_SOLE_POINTS = ((-0.054, 0.0, -0.035), (0.132, 0.0, -0.035))
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: videos render offscreen
 
 from styleg1_bringup.bag import read_bag  # noqa: E402
+from styleg1_common.path import path_following  # noqa: E402  (the trial report's path figures)
 from styleg1_bringup.jsonio import finite_json, write_json  # noqa: E402
 
 
@@ -160,6 +161,9 @@ def bag_report(bag_dir: Path, out_dir: Path, video: bool = True) -> dict:
         rep["executed_metrics"] = motion_metrics(m.joint_positions, foot_positions(m), m.fps)
         if got is not None:
             rep["path"] = path_following(ref.root_position, m.root_position)
+        est = estimate_error(bag_dir, m, window)
+        if est is not None:
+            rep["estimate"] = est
         rep["plot"] = str(plot_trial(bag_dir, out_dir / "trial.png"))
         if video:
             try:
@@ -214,20 +218,6 @@ class ExecutedMotion:
     @property
     def fps(self) -> float:
         return float(1.0 / np.median(np.diff(self.t))) if self.t.size > 1 else 50.0
-
-
-def path_following(ref_root: np.ndarray, exec_root: np.ndarray) -> dict:
-    """How far the pelvis went the reference's way (horizontal): joint tracking error alone does not show
-    a robot that steps in place or veers off (measured: the shipped walk policy covers ~40-50 % of a
-    generated or held-out walk's displacement, with tracking errors of 0.025)."""
-    want = np.asarray(ref_root)[-1, :2] - np.asarray(ref_root)[0, :2]
-    done = np.asarray(exec_root)[-1, :2] - np.asarray(exec_root)[0, :2]
-    nw = float(np.linalg.norm(want))
-    return {"reference_displacement_m": nw, "executed_displacement_m": float(np.linalg.norm(done)),
-            "displacement_ratio": float(np.linalg.norm(done) / nw) if nw > 1e-6 else float("nan"),
-            "end_point_error_m": float(np.linalg.norm(done - want)),
-            "heading_error_deg": float(np.degrees(np.arctan2(want[0] * done[1] - want[1] * done[0],
-                                                              want @ done))) if nw > 1e-6 else float("nan")}
 
 
 def trial_window(bag_dir: Path) -> tuple[int, int] | None:
@@ -286,6 +276,28 @@ def executed_motion(bag_dir: Path, t_from: float | None = None,
     pos = np.stack([gt[f"pose.pose.position.{c}"][ig] for c in "xyz"], -1)
     quat = np.stack([gt[f"pose.pose.orientation.{c}"][ig] for c in "xyzw"], -1)
     return ExecutedMotion(common, pos, quat, np.asarray(st["joint_positions"])[is_], tuple(JOINT_NAMES))
+
+
+def estimate_error(bag_dir: Path, m: ExecutedMotion, window_ns: tuple[int, int] | None = None) -> dict | None:
+    """How far the robot's own pose estimate (``/tracker/odometry``: leg odometry + IMU heading) ended from the
+    simulator's truth over the trial (None when the bag has no estimate): the end-point error (m), per metre the
+    pelvis travelled, and the largest along the way."""
+    bag = read_bag(bag_dir, ["/tracker/odometry"])
+    od = bag.get("/tracker/odometry")
+    if od is None or not len(od) or m.num_frames < 2:
+        return None
+    if window_ns is not None:
+        od = od.where((od.t_ns >= window_ns[0]) & (od.t_ns <= window_ns[1]))
+    ts, i = np.unique(np.round(od.stamp, 6), return_index=True)
+    common, a, b = np.intersect1d(ts, np.round(m.t, 6), return_indices=True)
+    if common.size < 2:
+        return None
+    est = np.stack([od[f"pose.pose.position.{c}"][i[a]] for c in "xy"], -1)
+    true = m.root_position[b, :2]
+    err = np.linalg.norm(est - true, axis=-1)
+    travel = float(np.sum(np.linalg.norm(np.diff(true, axis=0), axis=-1)))
+    return {"end_error_m": float(err[-1]), "max_error_m": float(err.max()), "travelled_m": travel,
+            "end_error_per_m": float(err[-1] / travel) if travel > 1e-6 else float("nan"), "samples": int(common.size)}
 
 
 def foot_positions(m: ExecutedMotion) -> np.ndarray:

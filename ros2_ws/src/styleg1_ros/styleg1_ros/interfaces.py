@@ -67,6 +67,8 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec("/style_gen/motion", "style_msgs/msg/HumanMotion", depth=5),
     TopicSpec("/reference", "style_msgs/msg/RobotReference", depth=1, transient_local=True),
     TopicSpec("/tracker/status", "style_msgs/msg/TrackingStatus", depth=STREAM_DEPTH),
+    # the robot's own pose estimate (leg odometry + IMU heading, tracker_node.estimator) in the trial's frame
+    TopicSpec("/tracker/odometry", "nav_msgs/msg/Odometry", depth=STREAM_DEPTH),
     TopicSpec("/g1/joint_targets", "style_msgs/msg/JointTargets", depth=STREAM_DEPTH, control=True),
     TopicSpec("/g1/state", "style_msgs/msg/RobotState", depth=STREAM_DEPTH, control=True),
     TopicSpec("/g1/joint_states", "sensor_msgs/msg/JointState", depth=STREAM_DEPTH),

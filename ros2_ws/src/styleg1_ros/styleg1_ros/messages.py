@@ -185,6 +185,26 @@ def ground_truth_messages(t: float, base_pos, base_quat_wxyz, lin_vel_body, ang_
     return od, fc
 
 
+def estimate_message(t: float, pos, quat_wxyz, vel_world):
+    """nav_msgs/Odometry of the robot's own pose estimate: world (the trial's frame) -> pelvis, the twist's linear
+    part in the pelvis frame as REP 105 has it (angular left zero: the IMU's rate is on /g1/imu)."""
+    import numpy as np
+    from geometry_msgs.msg import Vector3
+    from nav_msgs.msg import Odometry
+
+    from styleg1_common.geometry import quat_to_matrix_wxyz
+
+    od = Odometry()
+    od.header.stamp, od.header.frame_id, od.child_frame_id = to_stamp(t), "world", "pelvis"
+    p = od.pose.pose.position
+    p.x, p.y, p.z = (float(v) for v in pos)
+    o = od.pose.pose.orientation
+    o.w, o.x, o.y, o.z = (float(v) for v in quat_wxyz)
+    v_b = quat_to_matrix_wxyz(np.asarray(quat_wxyz, dtype=np.float64)).T @ np.asarray(vel_world, dtype=np.float64)
+    od.twist.twist.linear = Vector3(x=float(v_b[0]), y=float(v_b[1]), z=float(v_b[2]))
+    return od
+
+
 # ---------------------------------------------------------------------- the robot in RViz / Foxglove
 WORLD_FRAME = "world"
 REFERENCE_PREFIX = "reference/"  # the reference "ghost": the same URDF drawn on frames with this prefix

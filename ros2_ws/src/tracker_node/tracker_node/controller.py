@@ -15,8 +15,10 @@ import numpy as np
 
 from g1_robot import NUM_JOINTS, robot_table
 from g1_robot.reference import G1Reference
+from tracker_node.estimator import FootKinematics, LegOdometry
 from tracker_node.policy import (PolicyConfig, ProprioHistory, TrackerPolicy, action_to_target, assemble, load_policy,
                                  proprio_frame)
+from styleg1_common.geometry import yaw_from_wxyz
 from tracker_node.reference import PREVIEW_HORIZON_S, ReferenceBank
 
 # the reference fields the control law reads (preview, tracking error, targets): a splice may not change them in
@@ -72,12 +74,17 @@ class TrackingController:
     def __init__(self, policy: TrackerPolicy | None, cfg: PolicyConfig | None = None):
         self.policy = policy
         self.cfg = policy.cfg if policy is not None else (cfg or PolicyConfig())
+        self._act = policy.frozen_actor() if policy is not None else None
         self.table = robot_table()
         self.kp, self.kd = self.table.gains(self.cfg.gain_set)
         self.bank: ReferenceBank | None = None
         self.last_target: np.ndarray | None = None
         self.last_q: np.ndarray | None = None
         self.mode = Mode.IDLE
+        # the robot's own pose estimate (leg odometry + IMU heading): the anchor observation's source, published by
+        # the node as nav_msgs/Odometry
+        self.kinematics = FootKinematics()
+        self.odometry = LegOdometry(1, control_dt=self.cfg.control_dt)
 
     @staticmethod
     def from_checkpoint(path: Path | None) -> "TrackingController":
@@ -124,6 +131,9 @@ class TrackingController:
         self.last_target: np.ndarray | None = None
         self.tr = start_frame / ref.fps  # reference time of the last step (before the first: the start)
         self.mode = Mode.TRACKING
+        # the estimate starts at the reference's pose of the start frame: the trial's frame is the reference's
+        pose = ref.frame_pose(start_frame)
+        self.odometry.reset([0], pose.root_pos[None], [float(yaw_from_wxyz(pose.root_quat_wxyz))])
 
     def committed_frame(self) -> int:
         """The last reference frame the controller has used or will use before its next step: the 1 s preview of
@@ -165,7 +175,9 @@ class TrackingController:
         return Command(self.table.clamp(q), self.kp.copy(), self.kd * self.HOLD_KD_SCALE)
 
     def step(self, t: float, quat_wxyz: np.ndarray, ang_vel_b: np.ndarray, q: np.ndarray, dq: np.ndarray,
-             robot_status: int = 0) -> StepResult:
+             robot_status: int = 0, acc: np.ndarray | None = None) -> StepResult:
+        """One control tick on the measured state (``acc``: the IMU's specific force, m/s^2, for the state
+        estimate's flight phases; None: the estimate assumes a foot on the floor)."""
         assert self.bank is not None, "start() first"
         ref, dt = self.ref, self.cfg.control_dt
         tr = t - self.t0
@@ -183,6 +195,8 @@ class TrackingController:
             self.mode = Mode.HOLD
             return StepResult(self.hold(), self.mode, False, False, "non-finite state", frame, progress, err)
         self.last_q = q.copy()
+        self.odometry.update(self.kinematics.points_in_base(q)[None], quat_wxyz[None],
+                             acc=None if acc is None else np.asarray(acc, dtype=np.float64)[None])
         q_ref_now = self.bank.sample("q", np.array([0]), np.array([tr]))[0]
         self.errors.append(normalised_joint_error(q, q_ref_now))
         err = float(np.mean(self.errors))
@@ -198,8 +212,10 @@ class TrackingController:
             self.history.push(frame_vec)
         q_next = self.bank.sample("q", np.array([0]), np.array([tr + dt]))[0]
         if self.policy is not None:
-            obs = assemble(self.history, self.bank.preview(np.array([0]), np.array([tr])), self.cfg)
-            action = np.clip(self.policy.act(obs), -10.0, 10.0)
+            anchor = self.bank.anchor(np.array([0]), np.array([tr]), self.odometry.xy, self.odometry.yaw) \
+                if self.cfg.anchor else None
+            obs = assemble(self.history, self.bank.preview(np.array([0]), np.array([tr])), self.cfg, anchor)
+            action = np.clip(self._act(obs), -10.0, 10.0)
             if not np.isfinite(action).all():
                 self.mode = Mode.HOLD
                 return StepResult(self.hold(), self.mode, False, False, "non-finite action", frame, progress, err)

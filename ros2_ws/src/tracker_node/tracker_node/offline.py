@@ -5,7 +5,8 @@ check (style_gen_node.intensity).
 A rollout starts like a deployed trial (the tracker asks /g1/reset for the reference's first frame, placed on the
 ground: ``G1Reference.frame_pose``), draws the bridge's domain randomisation from its seed and gives the robot a
 horizontal velocity push every 1-3 s; success = the reference ran to its end with no fall, no divergence and no
-safety stop.
+safety stop. Each rollout also reports its path (``styleg1_common.path``: the true pelvis against the reference's up to
+the instant reached) and the error of the robot's own position estimate at the end (``estimate_error_m``).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from g1_robot import CONTROL_PERIOD_S
+from styleg1_common.path import path_following
 
 
 @dataclass(frozen=True)
@@ -44,9 +46,11 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) 
     steps = int(np.ceil(ref.duration / CONTROL_PERIOD_S)) + 2
     res = None
     ticks = 0
+    start_xy = sim.data.qpos[0:2].copy()
     for _ in range(steps):
         st = sim.state()
-        res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status))
+        res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status),
+                       acc=st.imu_acc)
         if res.done:
             break
         if res.command is not None:
@@ -59,6 +63,15 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) 
             next_push = sim.sim_time + rng.uniform(*cfg.push_interval_s)
         sim.advance(CONTROL_PERIOD_S)
     assert res is not None
-    return {"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
+    # the reference's pelvis at the instant reached (a fall ends the comparison there)
+    t_end = float(np.clip(ctl.tr, 0.0, ref.duration))
+    f = t_end * ref.fps
+    f0 = int(np.floor(f))
+    f1 = min(f0 + 1, ref.num_frames - 1)
+    ref_end = (1 - (f - f0)) * ref.root_position[f0] + (f - f0) * ref.root_position[f1]
+    truth = sim.data.qpos[0:3].copy()
+    path = path_following(np.stack([ref.root_position[0], ref_end]), np.stack([np.r_[start_xy, 0.0], truth]))
+    est_err = float(np.linalg.norm(ctl.odometry.xy[0] - truth[:2]))
+    return {"path": path, "estimate_error_m": est_err,"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
             "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
             "progress": res.progress, "ticks": ticks}

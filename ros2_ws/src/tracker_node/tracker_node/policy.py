@@ -5,7 +5,11 @@ Observation (paper section 4.1), assembled identically by the training environme
   relative to the default pose (29), joint velocities (29), previous action (29) -> 93, for the current
   frame and `history - 1` past control steps (newest first);
 - preview: 10 instants over the next 1 s, each root height, roll, pitch, root-frame linear velocity,
-  yaw rate and the 29 joint references (36 per instant), compressed by a small temporal encoder.
+  yaw rate and the 29 joint references (36 per instant), compressed by a small temporal encoder;
+- anchor (``PolicyConfig.anchor``): for now and the 10 preview instants, the reference pelvis' (x, y) from the
+  robot's estimated pelvis, in the robot's heading frame, and the heading difference (33 values,
+  ``ReferenceBank.anchor``), so that the policy sees when it falls behind or turns away. The robot's position comes
+  from the state estimate a G1 can run (``tracker_node.estimator``), in training as in deployment.
 Action: 29 residuals; joint-position target = reference joints at t + dt + action_scale * action.
 
 The checkpoint carries joint names, gains, action scale, default pose and this layout, and `load_policy`
@@ -23,7 +27,8 @@ from torch import nn
 
 from g1_robot import ACTION_SCALE_RAD, CONTROL_PERIOD_S, JOINT_NAMES, NUM_JOINTS, robot_table
 from styleg1_common.geometry import gravity_in_base_wxyz
-from tracker_node.reference import PREVIEW_FEATURES, PREVIEW_HORIZON_S, PREVIEW_INSTANTS
+from tracker_node.reference import (ANCHOR_FEATURES, ANCHOR_INSTANTS, PREVIEW_FEATURES, PREVIEW_HORIZON_S,
+                                    PREVIEW_INSTANTS)
 
 PROPRIO_FEATURES = 3 + 3 + 3 * NUM_JOINTS
 
@@ -37,6 +42,7 @@ class PolicyConfig:
     hidden: tuple[int, ...] = (256, 128)
     critic_hidden: tuple[int, ...] = (256, 128)
     use_preview: bool = True              # False: the "no preview" ablation (current reference frame only)
+    anchor: bool = False                  # the anchor observation (path and heading error, path ahead)
     gain_set: str = "stiff"
     action_scale: float = ACTION_SCALE_RAD  # rad per unit action, residual around the reference
     control_dt: float = CONTROL_PERIOD_S
@@ -50,8 +56,12 @@ class PolicyConfig:
         return PREVIEW_FEATURES * (self.preview_instants if self.use_preview else 1)
 
     @property
+    def anchor_dim(self) -> int:
+        return ANCHOR_FEATURES * ANCHOR_INSTANTS if self.anchor else 0
+
+    @property
     def obs_dim(self) -> int:
-        return self.proprio_dim + self.preview_dim
+        return self.proprio_dim + self.preview_dim + self.anchor_dim
 
 
 def _mlp(sizes: list[int], act=nn.ELU) -> nn.Sequential:
@@ -112,20 +122,21 @@ class TrackerPolicy(nn.Module):
         self.cfg = cfg
         self.norm = RunningNorm(cfg.obs_dim)
         self.actor_preview = PreviewEncoder(cfg)
-        self.actor = _mlp([cfg.proprio_dim + cfg.preview_latent, *cfg.hidden])
+        self.actor = _mlp([cfg.proprio_dim + cfg.preview_latent + cfg.anchor_dim, *cfg.hidden])
         self.mu = nn.Linear(cfg.hidden[-1], NUM_JOINTS)
         nn.init.zeros_(self.mu.bias)
         self.mu.weight.data.mul_(0.01)
         self.log_std = nn.Parameter(torch.full((NUM_JOINTS,), math.log(0.5)))  # std 0.5 x action scale
         self.critic = nn.Sequential(_mlp([cfg.obs_dim, *cfg.critic_hidden]), nn.Linear(cfg.critic_hidden[-1], 1))
 
-    def _split(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return obs_n[:, :self.cfg.proprio_dim], obs_n[:, self.cfg.proprio_dim:]
+    def _split(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        a, b = self.cfg.proprio_dim, self.cfg.proprio_dim + self.cfg.preview_dim
+        return obs_n[:, :a], obs_n[:, a:b], obs_n[:, b:]
 
     def actor_mean(self, obs: torch.Tensor) -> torch.Tensor:
         obs_n = self.norm(obs)
-        p, v = self._split(obs_n)
-        return self.mu(self.actor(torch.cat([p, self.actor_preview(v)], dim=-1)))
+        p, v, a = self._split(obs_n)
+        return self.mu(self.actor(torch.cat([p, self.actor_preview(v), a], dim=-1)))
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic(self.norm(obs)).squeeze(-1)
@@ -137,6 +148,29 @@ class TrackerPolicy(nn.Module):
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action for deployment (batch of observations)."""
         return self.actor_mean(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    def frozen_actor(self):
+        """The deterministic actor traced and frozen for deployment, obs (N, obs_dim) -> actions (N, 29): the same
+        network and weights with torch's per-module Python dispatch taken out (measured at batch 1 on one core:
+        ~280 us against ~430 us per call). The policy must not change afterwards (its normaliser is folded in)."""
+        policy = self.eval()
+
+        class _Actor(nn.Module):
+            def __init__(self):
+                super().__init__()
+                self.policy = policy
+
+            def forward(self, x):
+                return self.policy.actor_mean(x)
+
+        with torch.inference_mode():
+            example = torch.zeros(1, self.cfg.obs_dim)
+            traced = torch.jit.freeze(torch.jit.trace(_Actor().eval(), (example,), check_trace=False))
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            with torch.inference_mode():
+                return traced(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        return act
 
 
 def action_to_target(q_ref_next: np.ndarray, action: np.ndarray | None, cfg: "PolicyConfig") -> np.ndarray:
@@ -171,9 +205,52 @@ class ProprioHistory:
         return self.buf.reshape(self.buf.shape[0], -1)
 
 
-def assemble(history: ProprioHistory, preview: np.ndarray, cfg: PolicyConfig) -> np.ndarray:
+def assemble(history: ProprioHistory, preview: np.ndarray, cfg: PolicyConfig,
+             anchor: np.ndarray | None = None) -> np.ndarray:
+    """The observation: proprioceptive history, preview and (``cfg.anchor``) the anchor block (N, 11, 3)."""
     pv = preview if cfg.use_preview else preview[:, :1]
-    return np.concatenate([history.flat(), pv.reshape(pv.shape[0], -1)], axis=-1).astype(np.float32)
+    parts = [history.flat(), pv.reshape(pv.shape[0], -1)]
+    if cfg.anchor:
+        if anchor is None:
+            raise ValueError("this policy observes the anchor (path) error: pass the anchor block")
+        parts.append(anchor.reshape(anchor.shape[0], -1))
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def grow_state_dict(policy: TrackerPolicy, old: dict) -> list[str]:
+    """Warm start ``policy`` from the weights ``old`` of a policy with fewer inputs (the anchor block added): every
+    tensor of equal shape is copied; an input layer with more columns gets the old columns and zeros for the new
+    ones (so the warm-started policy acts exactly as the old one until it learns to use them); the normaliser's new
+    dimensions keep mean 0 / variance 1 (``init_new_norm_dims`` sets them from data). Returns the grown keys."""
+    sd = policy.state_dict()
+    grown = []
+    for k, v in old.items():
+        if k not in sd:
+            raise KeyError(f"warm start: {k} is not in the new policy")
+        new = sd[k]
+        if new.shape == v.shape:
+            sd[k] = v.clone()
+        elif v.ndim == 2 and new.ndim == 2 and new.shape[0] == v.shape[0] and new.shape[1] > v.shape[1]:
+            sd[k] = torch.zeros_like(new)
+            sd[k][:, :v.shape[1]] = v
+            grown.append(k)
+        elif v.ndim == 1 and new.ndim == 1 and new.shape[0] > v.shape[0] and k.startswith("norm."):
+            sd[k] = new.clone()
+            sd[k][:v.shape[0]] = v
+            grown.append(k)
+        else:
+            raise ValueError(f"warm start: {k} has shape {tuple(v.shape)}, the new policy {tuple(new.shape)}")
+    policy.load_state_dict(sd)
+    return grown
+
+
+@torch.no_grad()
+def init_new_norm_dims(policy: TrackerPolicy, obs: np.ndarray, first: int) -> None:
+    """Set the normaliser's dimensions ``first:`` from a batch of observations (the grown inputs' statistics; the
+    running count is shared by all dimensions and too large by then for them to adapt by themselves)."""
+    x = torch.as_tensor(obs, dtype=torch.float32)[:, first:]
+    policy.norm.mean[first:] = x.mean(0)
+    policy.norm.var[first:] = x.var(0, unbiased=False).clamp_min(1e-4)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -224,6 +301,9 @@ def load_policy(path: Path) -> tuple[TrackerPolicy, Contract]:
         raise ContractError(f"{path}: PD gains differ from the robot table's '{cfg.gain_set}' set")
     if not np.allclose(c.default_pose, t.default_pose):
         raise ContractError(f"{path}: default pose differs from the robot table")
+    if abs(float(c.control_dt) - CONTROL_PERIOD_S) > 1e-9:
+        raise ContractError(f"{path}: trained at a control period of {1e3 * c.control_dt:g} ms, the robot table's is "
+                            f"{1e3 * CONTROL_PERIOD_S:g} ms")
     policy = TrackerPolicy(cfg)
     policy.load_state_dict(blob["state_dict"])
     policy.eval()

@@ -16,6 +16,11 @@ PREVIEW_INSTANTS = 10
 PREVIEW_HORIZON_S = 1.0
 # per instant: root height, roll, pitch, root-frame linear velocity (3), yaw rate, 29 joint positions
 PREVIEW_FEATURES = 1 + 2 + 3 + 1 + NUM_JOINTS
+# anchor observation (BeyondMimic's anchor position / orientation, heading-frame form): for now and each preview
+# instant, the reference pelvis' (x, y) from the robot's in the robot's heading frame and the heading difference
+ANCHOR_INSTANTS = PREVIEW_INSTANTS + 1
+ANCHOR_FEATURES = 3
+ANCHOR_CLIP_M = 4.0  # a 1 s preview of the fastest run in the data stays inside
 
 
 class ReferenceBank:
@@ -87,3 +92,18 @@ class ReferenceBank:
         yaw_rate = self.sample("w_b", ii, tt)[..., 2:3]
         q = self.sample("q", ii, tt)
         return np.concatenate([h, rp, v, yaw_rate, q], axis=-1)
+
+    def anchor(self, idx: np.ndarray, t: np.ndarray, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """(N, 11, 3) where the reference's pelvis is, and faces, from where the robot is and faces: for the instant
+        ``t`` itself and the 10 preview instants, the reference's pelvis position minus the robot's (x, y), in the
+        robot's heading frame, and the reference's heading minus the robot's (rad, wrapped). ``xy`` (N, 2) and
+        ``yaw`` (N,) are the robot's estimate (``tracker_node.estimator``). The first instant is the tracking error
+        of the path; the others are the path ahead, relative to the robot, so that an error cannot integrate."""
+        offsets = np.linspace(0.0, PREVIEW_HORIZON_S, PREVIEW_INSTANTS + 1)
+        tt = np.asarray(t)[:, None] + offsets[None, :]
+        ii = np.repeat(np.asarray(idx)[:, None], PREVIEW_INSTANTS + 1, axis=1)
+        d = self.sample("root_pos", ii, tt)[..., :2] - np.asarray(xy)[:, None, :]
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
+        dyaw = np.angle(np.exp(1j * (self.sample("rpy", ii, tt)[..., 2] - np.asarray(yaw)[:, None])))
+        return np.concatenate([np.clip(local, -ANCHOR_CLIP_M, ANCHOR_CLIP_M), dyaw[..., None]], -1)

@@ -1,0 +1,145 @@
+"""What the robot knows of where it is: leg odometry + IMU heading, the state estimate a G1 can run.
+
+The G1's low-level state (``/g1/state`` in simulation, ``LowState`` on the robot) carries joint angles and the
+pelvis IMU, no position. The tracker's anchor observation needs the pelvis position and heading in the
+reference's frame, so they are estimated the way a legged robot without external odometry does it:
+
+- **soles from the joints**: the heel and toe of each sole (``g1_robot.FOOT_SOLE_POINTS``) relative to the pelvis, in
+  the pelvis frame, from the joint angles by forward kinematics of the robot model (`FootKinematics`), rotated into
+  the gravity-aligned world frame by the IMU orientation;
+- **the contact point stays put**: the pelvis moves by minus the change of the lowest sole point's relative position
+  (the heel at heel strike, the toe at toe-off), blended by a soft-min of the points' heights
+  (``stance_sigma_m``) so that the hand-over between points and feet is smooth;
+- **flight from the accelerometer**: with no foot on the floor (a run's flight phase, a hop) the IMU measures
+  little specific force and no sole point stays put; the estimate then keeps the last horizontal velocity, blended
+  by a contact confidence from the measured specific force (``flight_g``: below 0.25 g flying, above 0.65 g in
+  contact);
+- **heading from the IMU** (its yaw, offset at the start so that the estimate begins at the reference's pose).
+
+Drift comes from foot slip, from the soft stance choice during toe-off and flight phases (runs), and from sensor
+noise; it is the estimator's error, measured (``training.tracker.evaluate`` reports it) and trained with (the
+training environment runs this same filter on its simulated sensors), so the simulation's figures are what a robot
+would get. On a G1 whose IMU yaw drifts, the heading estimate inherits that drift; an external odometry or mocap
+source replaces the whole estimate through the same interface (``xy``, ``yaw``).
+
+Batched over N robots (the training environments); the node and the offline rollout use N = 1.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from g1_robot import FOOT_SOLE_POINTS
+from styleg1_common.geometry import quat_mul, quat_to_matrix_wxyz, yaw_from_wxyz
+
+
+class FootKinematics:
+    """Sole points (heel and toe of each foot) relative to the pelvis, in the pelvis frame, from the 29 joint angles."""
+
+    def __init__(self):
+        from g1_robot import FOOT_BODIES
+        from g1_robot.model import ModelConfig, ModelIndex, build_model
+
+        self.model = build_model(ModelConfig(visual_meshes=False))
+        self.data = mujoco.MjData(self.model)
+        self.idx = ModelIndex.of(self.model)
+        self.feet = np.array([self.model.body(b).id for b in FOOT_BODIES])
+        self.data.qpos[:] = 0.0
+        self.data.qpos[3] = 1.0  # pelvis at the origin, identity orientation
+
+    def points_in_base(self, q: np.ndarray) -> np.ndarray:
+        """(29,) or (N, 29) joint angles -> (4, 3) or (N, 4, 3) sole points (left heel, left toe, right heel, right
+        toe) in the pelvis frame."""
+        q = np.asarray(q, dtype=np.float64)
+        single = q.ndim == 1
+        qs = q[None] if single else q
+        out = np.empty((qs.shape[0], 2 * len(FOOT_SOLE_POINTS), 3))
+        for i, qi in enumerate(qs):
+            self.data.qpos[self.idx.qpos_adr] = qi
+            mujoco.mj_kinematics(self.model, self.data)
+            out[i] = sole_points(self.data.xpos[None, self.feet], self.data.xmat[None, self.feet].reshape(1, 2, 3, 3))[0] \
+                - self.data.xpos[self.idx.root_body]
+        return out[0] if single else out
+
+
+def sole_points(foot_pos: np.ndarray, foot_mat: np.ndarray) -> np.ndarray:
+    """(N, 2, 3) foot body positions and (N, 2, 3, 3) orientations -> (N, 4, 3) heel and toe of each sole."""
+    p = np.asarray(FOOT_SOLE_POINTS)
+    pts = foot_pos[:, :, None, :] + np.einsum("nfij,kj->nfki", foot_mat, p)
+    return pts.reshape(foot_pos.shape[0], -1, 3)
+
+
+class LegOdometry:
+    """Pelvis position (x, y, z) and heading from leg kinematics and the IMU, for N robots."""
+
+    def __init__(self, n: int = 1, stance_sigma_m: float = 0.003, control_dt: float = 0.02,
+                 flight_g: tuple[float, float] = (0.25, 0.65)):
+        self.n, self.sigma, self.dt, self.flight_g = n, stance_sigma_m, control_dt, flight_g
+        self.pos = np.zeros((n, 3))
+        self.vel = np.zeros((n, 3))          # world-frame pelvis velocity of the last update (m/s)
+        self.yaw_offset = np.zeros(n)
+        self.yaw = np.zeros(n)
+        self.prev_feet = np.zeros((n, 2 * len(FOOT_SOLE_POINTS), 3))  # sole points from the pelvis, world-aligned
+        self.z_offset = np.zeros(n)
+        self.fresh = np.ones(n, dtype=bool)   # no update since the last reset: the next one sets the yaw offset
+        self.start_pose = np.zeros((n, 4))    # x, y, z, yaw the estimate starts from
+
+    @property
+    def xy(self) -> np.ndarray:
+        return self.pos[:, :2]
+
+    def orientation_wxyz(self, quat_wxyz: np.ndarray) -> np.ndarray:
+        """(N, 4) the IMU orientation turned into the estimate's frame (its yaw offset applied about z)."""
+        h = 0.5 * self.yaw_offset
+        qz = np.stack([np.cos(h), np.zeros_like(h), np.zeros_like(h), np.sin(h)], -1)
+        return quat_mul(qz, np.asarray(quat_wxyz, dtype=np.float64).reshape(self.n, 4))
+
+    def reset(self, ids, xyz: np.ndarray, yaw: np.ndarray) -> None:
+        """Start the estimate of robots ``ids`` at ``xyz`` (N, 3) and heading ``yaw`` (N,), e.g. the reference's
+        pose at the trial's first frame; the IMU's own yaw and the feet are read at the next update."""
+        ids = np.atleast_1d(np.asarray(ids))
+        self.start_pose[ids, :3] = np.asarray(xyz, dtype=np.float64).reshape(len(ids), 3)
+        self.start_pose[ids, 3] = np.asarray(yaw, dtype=np.float64).reshape(len(ids))
+        self.pos[ids] = self.start_pose[ids, :3]
+        self.vel[ids] = 0.0
+        self.yaw[ids] = self.start_pose[ids, 3]
+        self.fresh[ids] = True
+
+    def update(self, feet_b: np.ndarray, quat_wxyz: np.ndarray, ids=None, acc: np.ndarray | None = None) -> None:
+        """One control period: ``feet_b`` (M, 4, 3) sole points relative to the pelvis in the pelvis frame (forward
+        kinematics of the measured joints), ``quat_wxyz`` (M, 4) the IMU orientation as measured, for the robots
+        ``ids`` (M of them; all N when None); ``acc`` (M, 3) the accelerometer's specific force (m/s^2, IMU frame),
+        for the flight phases (None: always in contact)."""
+        # all robots: slices (no fancy-index copies; the node's N = 1 tick is ~40 us)
+        ids = slice(None) if ids is None else np.atleast_1d(np.asarray(ids))
+        R = quat_to_matrix_wxyz(np.asarray(quat_wxyz, dtype=np.float64))
+        feet_w = np.asarray(feet_b, dtype=np.float64) @ R.transpose(0, 2, 1)
+        z = feet_w[..., 2]
+        e = np.exp((z.min(-1, keepdims=True) - z) / self.sigma)
+        w = e / e.sum(-1, keepdims=True)
+        imu_yaw = yaw_from_wxyz(quat_wxyz)
+        new = self.fresh[ids]
+        if new.any():
+            fi = np.arange(self.n)[ids][new]
+            self.yaw_offset[fi] = self.start_pose[fi, 3] - imu_yaw[new]
+            self.prev_feet[fi] = feet_w[new]
+            # the stance point is on the floor: the height of the pelvis above it at the start calibrates z
+            self.z_offset[fi] = self.start_pose[fi, 2] + np.sum(w[new] * z[new], -1)
+        d = feet_w - self.prev_feet[ids]
+        sx, sy = -np.sum(w * d[..., 0], -1), -np.sum(w * d[..., 1], -1)
+        # from the IMU's world frame into the estimate's (the start pose's): rotate by the yaw offset
+        c, sn = np.cos(self.yaw_offset[ids]), np.sin(self.yaw_offset[ids])
+        step = np.stack([c * sx - sn * sy, sn * sx + c * sy], -1)
+        if acc is not None:
+            lo, hi = self.flight_g
+            k = np.clip((np.linalg.norm(acc, axis=-1) / 9.81 - lo) / (hi - lo), 0.0, 1.0)[:, None]
+            step = k * step + (1.0 - k) * self.vel[ids, :2] * self.dt
+        step[new] = 0.0
+        self.pos[ids, :2] += step
+        z_new = self.z_offset[ids] - np.sum(w * z, -1)
+        self.vel[ids, :2] = step / self.dt
+        self.vel[ids, 2] = np.where(new, 0.0, (z_new - self.pos[ids, 2]) / self.dt)
+        self.pos[ids, 2] = z_new
+        self.prev_feet[ids] = feet_w
+        self.yaw[ids] = (imu_yaw + self.yaw_offset[ids] + np.pi) % (2 * np.pi) - np.pi
+        self.fresh[ids] = False

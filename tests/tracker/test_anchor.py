@@ -1,0 +1,151 @@
+"""The path half of tracking: the robot's own pose estimate (leg odometry + IMU) and the anchor observation."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from g1_robot import CONTROL_PERIOD_S, robot_table
+from styleg1_common.geometry import rot_z
+from tracker_node.estimator import FootKinematics, LegOdometry
+from tracker_node.policy import PolicyConfig, TrackerPolicy, grow_state_dict, init_new_norm_dims
+from tracker_node.reference import ANCHOR_FEATURES, ANCHOR_INSTANTS, ReferenceBank
+from training.tracker.synthetic import synthetic_reference
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def test_leg_odometry_follows_a_pelvis_over_a_planted_foot_in_any_heading():
+    """A pelvis moving 1 cm per tick over a planted left foot (the right one 5 cm up, swinging): the estimate moves
+    the pelvis' way by the pelvis' distance, whatever the IMU's yaw, and starts where it is told."""
+    for yaw in (0.0, 1.2, -2.5):
+        odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S)
+        odo.reset([0], np.array([[2.0, -1.0, 0.78]]), [0.3])
+        R = rot_z(yaw)
+        heading = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        left = np.array([[0.0, 0.12, 0.0], [0.18, 0.12, 0.0]])             # heel, toe on the floor
+        right0 = np.array([[0.0, -0.12, 0.05], [0.18, -0.12, 0.05]])
+        for k in range(101):
+            pelvis = np.array([0.0, 0.0, 0.78]) + 0.01 * k * heading
+            right = (R @ right0.T).T + 0.02 * k * heading  # the swing foot moves, it must not count
+            soles_w = np.concatenate([(R @ left.T).T, right]) - pelvis
+            soles_b = soles_w @ R  # into the pelvis frame (R^T p)
+            odo.update(soles_b[None], _yaw_quat(yaw)[None], acc=np.array([[0.0, 0.0, 9.81]]))
+        # the estimate's frame is the start pose's: the IMU yaw maps to heading 0.3
+        want = rot_z(0.3 - yaw) @ (1.0 * heading)
+        assert np.allclose(odo.xy[0], [2.0 + want[0], -1.0 + want[1]], atol=1e-3), (yaw, odo.xy)
+        assert abs(odo.yaw[0] - 0.3) < 1e-9
+        assert abs(odo.pos[0, 2] - 0.78) < 1e-6
+
+
+def test_leg_odometry_keeps_its_velocity_through_a_flight_phase():
+    """With no specific force (flying), the sole points' motion is not the pelvis': the last velocity is kept."""
+    odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S)
+    odo.reset([0], np.zeros((1, 3)), [0.0])
+    q = _yaw_quat(0.0)[None]
+    soles = np.array([[[0.0, 0.1, -0.78], [0.2, 0.1, -0.78], [0.0, -0.1, -0.70], [0.2, -0.1, -0.70]]])
+    v = 2.0  # m/s over the planted foot
+    for k in range(20):
+        odo.update(soles - [[[v * CONTROL_PERIOD_S * k, 0, 0]]], q, acc=np.array([[0.0, 0.0, 9.81]]))
+    x0 = odo.xy[0, 0]
+    for k in range(10):  # flying: the feet do not move relative to the pelvis, the IMU feels ~0 g
+        odo.update(soles - [[[v * CONTROL_PERIOD_S * 19, 0, 0]]], q, acc=np.array([[0.0, 0.0, 0.3]]))
+    assert odo.xy[0, 0] - x0 == pytest.approx(10 * v * CONTROL_PERIOD_S, rel=1e-6)
+    # and without the accelerometer the same phase would look like standing still
+    still = LegOdometry(1, control_dt=CONTROL_PERIOD_S)
+    still.reset([0], np.zeros((1, 3)), [0.0])
+    for k in range(10):
+        still.update(soles, q)
+    assert np.allclose(still.xy, 0.0)
+
+
+def test_foot_kinematics_match_the_simulated_robot():
+    """The sole points from the joints alone equal the simulated robot's own, expressed in its pelvis frame."""
+    import mujoco
+
+    from g1_sim_bridge.sim import G1Sim
+    from tracker_node.estimator import sole_points
+
+    sim = G1Sim()
+    rng = np.random.default_rng(0)
+    t = robot_table()
+    q = t.clamp(t.default_pose + rng.normal(0, 0.2, t.default_pose.shape))
+    quat = np.array([np.cos(0.4), 0.1, -0.05, np.sin(0.4)])
+    quat /= np.linalg.norm(quat)
+    sim.reset([1.0, 2.0, 0.9], quat, q)
+    mujoco.mj_forward(sim.model, sim.data)
+    d, feet = sim.data, sim.idx.foot_bodies
+    world = sole_points(d.xpos[None, feet], d.xmat[None, feet].reshape(1, 2, 3, 3))[0] - d.xpos[sim.idx.root_body]
+    R = d.xmat[sim.idx.root_body].reshape(3, 3)
+    assert np.allclose(FootKinematics().points_in_base(q), world @ R, atol=1e-9)
+
+
+def test_the_anchor_block_is_the_path_error_in_the_robots_heading_frame():
+    ref = synthetic_reference(2.0)
+    bank = ReferenceBank([ref])
+    idx, t = np.array([0, 0, 0]), np.array([1.0, 1.0, 1.0])
+    p = bank.sample("root_pos", idx, t)[:, :2]
+    yaw = bank.sample("rpy", idx, t)[:, 2]
+    robot_yaw = yaw + np.array([0.0, 0.0, 0.4])
+    behind = p - 0.5 * np.stack([np.cos(yaw), np.sin(yaw)], -1)  # 0.5 m behind the reference, facing its way
+    a = bank.anchor(idx, t, np.stack([p[0], behind[1], p[2]]), robot_yaw)
+    assert a.shape == (3, ANCHOR_INSTANTS, ANCHOR_FEATURES)
+    assert np.allclose(a[0, 0], 0.0, atol=1e-9)                   # on the reference: no error
+    assert np.allclose(a[1, 0], [0.5, 0.0, 0.0], atol=1e-9)       # behind: the reference is 0.5 m ahead
+    assert np.allclose(a[2, 0], [0.0, 0.0, -0.4], atol=1e-9)      # turned away: the heading error, wrapped
+    # the path ahead: the reference's own later positions relative to the robot
+    later = bank.sample("root_pos", np.array([0]), np.array([2.0]))[0, :2] - p[0]
+    c, s = np.cos(yaw[0]), np.sin(yaw[0])
+    assert np.allclose(a[0, -1, :2], [c * later[0] + s * later[1], -s * later[0] + c * later[1]], atol=1e-9)
+
+
+def test_a_policy_grown_by_the_anchor_block_acts_as_the_one_it_came_from():
+    torch.manual_seed(0)
+    old = TrackerPolicy(PolicyConfig())
+    with torch.no_grad():
+        for prm in old.parameters():
+            prm.add_(0.05 * torch.randn_like(prm))
+        old.norm.mean.normal_()
+    new = TrackerPolicy(PolicyConfig(anchor=True))
+    grown = grow_state_dict(new, old.state_dict())
+    assert set(grown) == {"norm.mean", "norm.var", "actor.0.weight", "critic.0.0.weight"}
+    obs = torch.randn(8, old.cfg.obs_dim)
+    anchor = torch.randn(8, new.cfg.anchor_dim) * 3.0
+    full = torch.cat([obs, anchor], -1)
+    init_new_norm_dims(new, full.numpy(), old.cfg.obs_dim)
+    assert torch.allclose(new.actor_mean(full), old.actor_mean(obs), atol=1e-6)
+    assert torch.allclose(new.value(full), old.value(obs), atol=1e-6)
+    assert torch.allclose(new.norm.mean[old.cfg.obs_dim:], anchor.mean(0))
+    with pytest.raises(ValueError, match="anchor"):
+        from tracker_node.policy import ProprioHistory, assemble
+
+        assemble(ProprioHistory(1, 3), np.zeros((1, 10, 36)), new.cfg)
+
+
+def test_the_training_env_observes_the_path_from_the_estimate_and_rewards_the_true_path():
+    """A policy with the anchor block in the training environment: its observation carries the block, computed from
+    the leg-odometry estimate run on the simulated sensors (starting on the reference: no error), and the reward has
+    the anchor terms; the estimate follows the simulated pelvis while the robot plays the reference."""
+    from dataclasses import replace
+
+    from training.tracker.env import EnvConfig, TrackingEnv
+    from training.tracker.rewards import RewardWeights
+
+    ref = synthetic_reference(3.0)
+    pcfg = PolicyConfig(anchor=True)
+    env = TrackingEnv(ReferenceBank([ref]), replace(EnvConfig(num_envs=4, randomize=False, push_velocity=0.0,
+                                                              start_noise_joint=0.0, policy=pcfg),
+                                                    rewards=RewardWeights.anchored()))
+    obs = env.observe()
+    assert obs.shape == (4, pcfg.obs_dim)
+    block = obs[:, pcfg.proprio_dim + pcfg.preview_dim:].reshape(4, ANCHOR_INSTANTS, ANCHOR_FEATURES)
+    assert np.abs(block[:, 0]).max() < 0.02, block[:, 0]  # on the reference at the start: no path error
+    terms = {}
+    for _ in range(25):
+        _, _, _, _, info = env.step(np.zeros((4, 29)))
+        terms = info["terms"]
+    assert {"anchor_pos", "anchor_heading"} <= set(terms) and terms["anchor_pos"] > 0.9, terms
+    drift = np.linalg.norm(env.odometry.xy - env.sim.qpos[:, 0:2], axis=-1)
+    assert drift.max() < 0.05, drift  # standing and squatting in place: the estimate stays with the pelvis
