@@ -34,8 +34,8 @@ from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import (ground_truth_messages, reference_from_msg, robot_description_msg, state_messages,
                                   tf_message)
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import (RT_PRIORITY_HELP, freeze_heap, parse_priority, percentiles_ms, prepare_process,
-                                   raise_thread_priority, write_stats)
+from styleg1_ros.realtime import (RT_PRIORITY_HELP, parse_priority, percentiles_ms, raise_thread_priority,
+                                   robot_side_placement, write_stats)
 from styleg1_ros.run import Spin, run_node
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
@@ -169,6 +169,7 @@ class G1BridgeNode(Node):
         self._anchor_step = 0                  # sim step at that wall time
         self._published_wall: dict[int, float] = {}  # sim step of a published state -> its wall time
         self.state_to_command: list[float] = []      # s, state publication -> the command answering it arrives
+        self.state_to_command_at: list[float] = []   # monotonic time of each arrival
         self._publish_every = max(1, round(args.control_period / self.sim.dt))
         self._stop = threading.Event()
         self.crashed = False
@@ -202,6 +203,7 @@ class G1BridgeNode(Node):
                 sent = self._published_wall.get(stamp_step)
                 if sent is not None and self.commands > 0:
                     self.state_to_command.append(arrived - sent)
+                    self.state_to_command_at.append(time.monotonic())
             try:
                 self.sim.set_targets(msg.positions, msg.velocities, msg.kp, msg.kd,
                                      list(msg.joint_names) or None, msg.sequence)
@@ -215,6 +217,7 @@ class G1BridgeNode(Node):
                 # loop figures cover the commanded trial, not the start-up of the other processes
                 self.tick_stats = TickStats()
                 self.state_to_command = []
+                self.state_to_command_at = []
                 self._t_start_wall, self._t_start_cpu = time.monotonic(), time.process_time()
             self.commands += 1
             self._commands_since_reset += 1
@@ -386,6 +389,9 @@ class G1BridgeNode(Node):
             "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9),
             "commands": self.commands, "rejected": self.rejected, "ticks": self.tick_stats.summary(),
             "state_to_command": percentiles_ms(self.state_to_command),
+            # (monotonic arrival time s, latency ms) of each: a run's report takes the trial's window from them
+            "state_to_command_samples": [[round(t, 4), round(1e3 * d, 3)]
+                                         for t, d in zip(self.state_to_command_at, self.state_to_command)],
         }
         return stats
 
@@ -393,10 +399,8 @@ class G1BridgeNode(Node):
 def main(argv: list[str] | None = None) -> int:
     def build(_args) -> Spin:
         node = G1BridgeNode()
-        notes = []
-        if node.args.mode == "realtime":
-            notes = prepare_process(node.args.cpus or None)
-            notes.append(freeze_heap())
+        notes, setup = robot_side_placement(node.args.cpus or None, node.rt_priority) \
+            if node.args.mode == "realtime" else ([], None)
         node.start()
 
         def on_stop() -> int:
@@ -404,7 +408,8 @@ def main(argv: list[str] | None = None) -> int:
             node.get_logger().info(f"bridge stopping: {json.dumps(stats)}")
             write_stats(node.args.stats_out, stats)
             return 1 if node.crashed else 0
-        return Spin([(node, SingleThreadedExecutor())], alive=lambda: not node.crashed, on_stop=on_stop, notes=notes)
+        return Spin([(node, SingleThreadedExecutor())], alive=lambda: not node.crashed, on_stop=on_stop, notes=notes,
+                    thread_setup=(setup,))
     return run_node("g1_sim_bridge", build, argv)
 
 

@@ -33,6 +33,16 @@ import torch.nn.functional as Fn
 from .pipeline import LIBRARY_FILE, GeneratorBundle, default_model_dir, save_checkpoint
 
 
+def library_ids(model_dir: Path | None = None) -> dict[str, list[str]]:
+    """The content and style ids a request may name ({"contents": [...], "styles": [...]}; empty lists when the
+    shipped library is missing)."""
+    path = Path(model_dir or default_model_dir()) / LIBRARY_FILE
+    if not path.is_file():
+        return {"contents": [], "styles": []}
+    lib = torch.load(path, map_location="cpu", weights_only=True)
+    return {"contents": sorted(lib.get("contents", {})), "styles": sorted(lib.get("styles", {}))}
+
+
 def build_library(bundle: GeneratorBundle, contents: Mapping[str, tuple[np.ndarray, str]],
                   styles: Mapping[str, Sequence[tuple[np.ndarray, str]]], vae_uid: str, style_encoder_uid: str) -> dict:
     """contents: id -> (raw features (T, 263), source); styles: id -> [(raw features, source), ...]."""

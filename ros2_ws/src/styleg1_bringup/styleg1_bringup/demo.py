@@ -41,6 +41,8 @@ DEFAULT_STYLE = "proud"
 # the robot behind /g1/*: the simulated bridge, or the hardware bridge in front of the simulated robot that
 # speaks Unitree's lowcmd / lowstate (the path a real G1 takes, proven sim-to-sim)
 ROBOT_NODES = {"sim": ("g1_sim_bridge",), "unitree-sim": ("unitree_sim", "g1_hw_bridge")}
+# stopped in this order: the hardware bridge before the robot it commands (a robot that stops first is a stale link)
+ROBOT_STOP_ORDER = {"sim": ("g1_sim_bridge",), "unitree-sim": ("g1_hw_bridge", "unitree_sim")}
 GRAPH_NODES = ("style_gen_node", "retarget_node", "tracker_node")
 NODES = ("trial_recorder", *ROBOT_NODES["sim"], *GRAPH_NODES)
 
@@ -80,6 +82,7 @@ class TrialOutcome:
     tracking_error: float = float("nan")
     tracked_s: float = 0.0
     reference: object | None = None  # style_msgs/RobotReference sent to the tracker
+    track_window: tuple[float, float] | None = None  # monotonic clock: the tracking stage's start and end
 
 
 class MainJob:
@@ -192,7 +195,7 @@ class MainJob:
         if self.client is not None:
             self.client.close()
             self.client = None
-        return self.graph.stop(order=["tracker_node", *ROBOT_NODES[self.robot], "retarget_node", "style_gen_node",
+        return self.graph.stop(order=["tracker_node", *ROBOT_STOP_ORDER[self.robot], "retarget_node", "style_gen_node",
                                       "trial_recorder"])
 
     def __enter__(self) -> "MainJob":
@@ -265,7 +268,8 @@ class MainJob:
             res = self.client.run_action(TrackReference, "/tracker/track",
                                          TrackReference.Goal(reference=ref, start_frame=0, reset_to_start=True),
                                          timeout=track_timeout, abort=abort)
-            o.timings["track_s"] = time.monotonic() - t
+            o.track_window = (t, time.monotonic())
+            o.timings["track_s"] = o.track_window[1] - t
             tracker_log = "\n".join(self.graph.nodes["tracker_node"].lines)
             controller = "PD playback (no trained policy)" if "PD playback" in tracker_log else "policy"
             o.stages["track"] = f"{'success' if res.success else 'FAILED'}: {res.reason} ({controller})"
@@ -326,7 +330,7 @@ def run(args: argparse.Namespace) -> dict:
 
     try:
         rep = bag_report(out / "bag", out, video=not args.no_video)
-        for k in ("reference_metrics", "executed_metrics", "video", "plot", "robot"):
+        for k in ("reference_metrics", "executed_metrics", "path", "estimate", "video", "plot", "robot"):
             if k in rep:
                 summary[k] = rep[k]
     except Exception as e:  # noqa: BLE001 - a bag that cannot be analysed must not lose the summary
@@ -338,10 +342,23 @@ def run(args: argparse.Namespace) -> dict:
     stats = json.loads(bridge.read_text()) if bridge.is_file() else {}
     summary["bridge"] = {k: stats.get(k) for k in ("mode", "sim_time_s", "commands", "rejected", "cpu_share", "ticks",
                                                    "state_to_command")}
+    if o.track_window is not None and stats.get("state_to_command_samples"):
+        summary["bridge"]["state_to_command_during_trial"] = window_percentiles(stats["state_to_command_samples"],
+                                                                                o.track_window)
     for name in ("hw_bridge", "unitree_sim"):
         f = out / f"{name}_stats.json"
         if f.is_file():
             summary[name] = json.loads(f.read_text())
+    if "hw_bridge" in summary and o.track_window is not None:
+        # the safety machine's faults while the trial ran (its clock is the monotonic clock in realtime, the robot's
+        # own in lockstep): before the trial's reset a damped simulated robot lies down, which a robot in its gantry
+        # would not
+        hw, (lo, hi) = summary["hw_bridge"], o.track_window
+        if hw.get("mode") == "realtime":
+            hw["faults_during_trial"] = [f for f in hw.get("faults", []) if lo <= float(f.split(":")[0]) <= hi]
+            hw["state_to_lowcmd_during_trial"] = window_percentiles(hw.get("state_to_lowcmd_samples", []), (lo, hi))
+    if "hw_bridge" in summary:
+        summary["hw_bridge"].pop("state_to_lowcmd_samples", None)  # the bridge's stats file keeps every sample
     tracker = out / "tracker_stats.json"
     tstats = json.loads(tracker.read_text()) if tracker.is_file() else {}
     if tstats.get("trials"):
@@ -355,9 +372,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="styleg1_bringup.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--content", default=DEFAULT_CONTENT, help="library id, data-set clip name, or BVH path")
     ap.add_argument("--style", default=DEFAULT_STYLE, help="library style id, or a BVH exemplar path")
-    ap.add_argument("--guidance", type=float, default=0.5, help="classifier-free guidance scale lambda")
+    ap.add_argument("--guidance", type=float, default=0.5,
+                    help="style intensity lambda in [0, 3] (the sampler's guidance weight is 2 lambda)")
+    ap.add_argument("--list", action="store_true", help="print the library's content and style ids and exit")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=0, help="DDIM steps (0: the node default, 20)")
+    ap.add_argument("--steps", type=int, default=0, help="DDIM schedule length (0: the node's default, 10)")
     ap.add_argument("--duration", type=float, default=0.0, help="seconds of motion (0: the content's length, <= 10 s)")
     ap.add_argument("--realtime", action="store_true", help="bridge paced to the wall clock instead of lockstep")
     ap.add_argument("--robot", choices=sorted(ROBOT_NODES), default="sim",
@@ -371,6 +390,29 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="ROS 2 parameters YAML given to every node (sections by node name, e.g. tracker_node: "
                          "ros__parameters: stale_periods: 5; see docs/params.example.yaml)")
     args = ap.parse_args(argv)
+    if args.list:
+        return args
+    # the options are checked here, before seconds of graph start-up, against the generator's own limits
+    from style_gen_node.service import ServiceConfig
+
+    limits = ServiceConfig()
+    if not 0.0 <= args.guidance <= limits.max_guidance:
+        ap.error(f"--guidance {args.guidance:g}: lambda must lie in [0, {limits.max_guidance:g}]")
+    if not 0 <= args.steps <= limits.max_steps:
+        ap.error(f"--steps {args.steps}: 0 (the default, {limits.sampler.steps}) or 1..{limits.max_steps}")
+    if not args.duration >= 0.0:
+        ap.error(f"--duration {args.duration:g}: 0 (the content's length) or more seconds")
+    ids = _library_ids()
+    for opt, value, kind in (("--content", args.content, "contents"), ("--style", args.style, "styles")):
+        if kind == "styles" and any(c in value for c in "+*"):
+            continue  # a blend: the node parses and checks it
+        p = Path(resolve_motion(value))
+        if p.suffix.lower() == ".bvh":
+            if not p.is_file():
+                ap.error(f"{opt} {value}: no such BVH file")
+        elif ids[kind] and value not in ids[kind]:
+            ap.error(f"{opt} {value!r}: not a library id, a data-set clip or a BVH file; library {kind}: "
+                     f"{', '.join(ids[kind])} (--list)")
     args.out = args.out or Path("runs") / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.params_file is not None:
         if not args.params_file.is_file():
@@ -380,8 +422,33 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def window_percentiles(samples: list, window: tuple[float, float]) -> dict:
+    """p50 / p99 / max of the (monotonic time s, latency ms) samples inside ``window`` (the tracking stage): the
+    latency while the robot was tracking, not while the graph started or the robot was reset."""
+    import numpy as np
+
+    a = np.asarray(samples, dtype=np.float64).reshape(-1, 2)
+    v = a[(a[:, 0] >= window[0]) & (a[:, 0] <= window[1]), 1]
+    if not v.size:
+        return {}
+    return {"n": int(v.size), "p50_ms": float(np.percentile(v, 50)), "p99_ms": float(np.percentile(v, 99)),
+            "max_ms": float(v.max())}
+
+
+def _library_ids() -> dict[str, list[str]]:
+    from style_gen_node.library import library_ids
+
+    return library_ids()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.list:
+        ids = _library_ids()
+        print("contents: " + ", ".join(ids["contents"]))
+        print("styles:   " + ", ".join(ids["styles"]))
+        print("(or a data-set clip name such as dataset-2_walk_proud_001, or a BVH path)")
+        return 0
     signal.signal(signal.SIGTERM, _raise_stopped)
     signal.signal(signal.SIGINT, _raise_stopped)
     print(f"[demo] ROS domain {os.environ.get('ROS_DOMAIN_ID')}, run folder {args.out}", flush=True)

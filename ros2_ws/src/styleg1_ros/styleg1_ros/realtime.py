@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 
 GIL_SWITCH_INTERVAL_S = 0.0005
 
@@ -93,6 +94,38 @@ def lower_nice(value: int = -5) -> str:
         return f"nice {value}"
     except (AttributeError, OSError, PermissionError) as e:
         return f"nice {value} refused ({e})"
+
+
+def robot_side_placement(cpus: list[int] | None, rt_priority: int | None) -> tuple[list[str], object]:
+    """The realtime placement of a robot-side process (a simulated robot or a bridge), called once it is built and
+    before its timing thread starts: the GIL switch interval and pinning (``prepare_process``), nice -5 for every
+    thread so far, SCHED_FIFO two steps below its timing thread's ``rt_priority`` for DDS's own threads (they carry
+    the state and the commands), the start-up heap frozen; and the ``Spin.thread_setup`` of its data-path executor:
+    SCHED_FIFO one step below ``rt_priority`` (None: no FIFO anywhere), so that a busy process sharing the core does
+    not sit between a message's arrival and its handling. Measured with the simulated bridge and the tracker beside
+    a busy process, state -> command p99 while tracking: ~12 ms with all of them at normal priority, ~7 ms with the
+    executors at FIFO, ~3 ms with DDS's threads at FIFO too."""
+    notes = prepare_process(cpus)
+    notes.append(f"threads: {lower_nice(-5)}")
+    if rt_priority is not None:
+        notes.append(f"DDS threads: {threads_fifo(max(1, rt_priority - 2))}")
+    notes.append(freeze_heap())
+    setup = None if rt_priority is None else (lambda: raise_thread_priority(max(1, rt_priority - 1)))
+    return notes, setup
+
+
+def threads_fifo(priority: int) -> str:
+    """SCHED_FIFO ``priority`` for every thread that exists now (DDS's own), the calling thread's policy kept."""
+    me = threading.get_native_id()
+    done = 0
+    try:
+        for tid in process_threads():
+            if tid != me:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                done += 1
+        return f"SCHED_FIFO {priority} for {done} threads"
+    except (AttributeError, OSError, PermissionError) as e:
+        return f"SCHED_FIFO {priority} for the DDS threads refused ({e})"
 
 
 def freeze_heap() -> str:

@@ -38,6 +38,9 @@ class Spin:
     # spin the (single) executor in the main thread: for callbacks that must run on the thread that built
     # their resources (the recorder's sqlite bag writer refuses any other thread)
     spin_in_main: bool = False
+    # per (node, executor) pair: called on its executor thread before it spins (e.g. that thread's priority), and
+    # what it returns (a note) is logged with the placement notes
+    thread_setup: Sequence[Callable[[], str] | None] = ()
 
 
 def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | None = None,
@@ -73,8 +76,11 @@ def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | No
     if spin.spin_in_main and len(spin.nodes) != 1:
         raise ValueError("spin_in_main needs exactly one (node, executor) pair")
     threads = []
+    setups = list(spin.thread_setup) + [None] * len(spin.nodes)
     for i, (node, ex) in enumerate([] if spin.spin_in_main else spin.nodes):
-        def _spin(ex=ex):
+        def _spin(ex=ex, node=node, setup=setups[i]):
+            if setup is not None:
+                node.get_logger().info(f"executor thread {threading.current_thread().name}: {setup()}")
             try:
                 ex.spin()
             except (KeyboardInterrupt, ExternalShutdownException):

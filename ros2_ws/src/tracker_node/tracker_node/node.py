@@ -29,14 +29,20 @@ from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES
 from g1_robot.reference import G1Reference
 from styleg1_common.paths import DEPLOYED_TRACKER_POLICY, deployed_tracker_policy
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
-from styleg1_ros.messages import REFERENCE_PREFIX, reference_from_msg, robot_description_msg, tf_message
+from styleg1_ros.messages import (REFERENCE_PREFIX, estimate_message, reference_from_msg, robot_description_msg,
+                                   tf_message)
 from styleg1_ros.params import declare_options, option
-from styleg1_ros.realtime import GcPauses, freeze_heap, lower_nice, parse_priority, prepare_process, raise_thread_priority
+from styleg1_ros.realtime import (GcPauses, freeze_heap, lower_nice, parse_priority, prepare_process,
+                                   raise_thread_priority, threads_fifo)
 from styleg1_ros.run import Spin, run_node
 from tracker_node.controller import Command, Mode, TrackingController
 from tracker_node.latency import LatencyStats
 
 
+
+
+def _vec3(v) -> np.ndarray:
+    return np.array([v.x, v.y, v.z], dtype=np.float64)
 
 class Trial:
     def __init__(self, ref: G1Reference, start_frame: int):
@@ -66,11 +72,11 @@ class TrackerOptions:
                              "last frame held still for 3 s, then a PD hold of the last target)")
     stats_out: Path | None = option(None, "write every trial's outcome and latency (JSON) at exit")
     fault_at_tick: int = option(-1, "tests only: raise inside the state callback at this tick", lo=-1, hi=10**9)
-    rt_priority: str = option("off", "realtime: SCHED_FIFO priority of the control threads ('off' by default: "
-                              "measured worse, the executor threads then fight for the GIL at FIFO priority; "
-                              "'auto' = 20)", dynamic=True)
-    nice: int = option(-5, "realtime without rt_priority: nice value of the control threads (negative needs "
-                       "privileges; refused -> normal priority)", lo=-20, hi=19)
+    rt_priority: str = option("auto", "realtime: SCHED_FIFO priority of the control thread (the one that answers "
+                              "/g1/state; 'auto' = 20, 'off'; falls back to nice). The action server's threads keep "
+                              "`nice`: at FIFO priority they fought the control thread for the GIL", dynamic=True)
+    nice: int = option(-5, "realtime: nice value of the tracker's threads (negative needs privileges; refused -> "
+                       "normal priority)", lo=-20, hi=19)
     cpus: list[int] = option([], "pin the tracker process to these CPUs (empty: no pinning)")
     control_period: float = option(CONTROL_PERIOD_S, "s, the watchdog's period and the stale-state unit", lo=0.001, hi=1.0)
     stale_periods: int = option(3, "control periods without state before the damped hold", lo=1, hi=1000)
@@ -90,6 +96,10 @@ class TrackerNode(Node):
         if args.controller == "policy" and use is None:
             raise SystemExit(f"controller:=policy: no checkpoint at {path}")
         self.controller = TrackingController.from_checkpoint(use)
+        if abs(self.controller.cfg.control_dt - args.control_period) > 1e-9:
+            # the policy acts once per state; a bridge publishing at another period would run it at the wrong rate
+            raise SystemExit(f"the policy was trained at a control period of {1e3 * self.controller.cfg.control_dt:g} "
+                             f"ms, control_period is {1e3 * args.control_period:g} ms")
         if self.controller.policy is None and args.controller != "pd":
             self.get_logger().warning(f"no policy at {path}: tracking by PD playback of the reference "
                                       f"(zero residual)")
@@ -126,6 +136,8 @@ class TrackerNode(Node):
         self.pub_ghost_description = self.control_node.create_publisher(
             TOPICS["/reference_description"].msg_class(), "/reference_description", TOPICS["/reference_description"].qos())
         self.pub_ghost_description.publish(robot_description_msg(ghost=True))
+        self.pub_odometry = self.control_node.create_publisher(TOPICS["/tracker/odometry"].msg_class(),
+                                                               "/tracker/odometry", TOPICS["/tracker/odometry"].qos())
         self.control_node.create_subscription(RobotState, "/g1/state", self.on_state,
                                               TOPICS["/g1/state"].qos(args.mode))
         self.reset_client = self.create_client(ResetSim, "/g1/reset", callback_group=self.cb)
@@ -350,7 +362,7 @@ class TrackerNode(Node):
             t, np.array([o.w, o.x, o.y, o.z]),
             np.array([msg.imu_angular_velocity.x, msg.imu_angular_velocity.y, msg.imu_angular_velocity.z]),
             np.asarray(msg.joint_positions, dtype=np.float64), np.asarray(msg.joint_velocities, dtype=np.float64),
-            robot_status=int(msg.status))
+            robot_status=int(msg.status), acc=_vec3(msg.imu_linear_acceleration))
         trial.frame, trial.progress, trial.error = res.frame, res.progress, res.tracking_error
         if trial.frames_tracked == self.args.fault_at_tick:
             # fault injection for the tests: the error a negative frame index once raised in TrackingStatus
@@ -369,6 +381,9 @@ class TrackerNode(Node):
                     f"publish {1e3 * (done - t_step):.0f} ms)")
             trial.frames_tracked += 1
             self._publish_ghost(trial, res.frame, t)  # after the command: off the control path's latency
+            odo = self.controller.odometry
+            self.pub_odometry.publish(estimate_message(t, odo.pos[0], odo.orientation_wxyz(
+                np.array([[o.w, o.x, o.y, o.z]]))[0], odo.vel[0]))
         self._publish_status(res.mode, trial, res.reason)
         if res.done:
             self._finish(trial, res.success, res.reason)
@@ -402,7 +417,8 @@ class TrackerNode(Node):
             res = c.step(t, np.array([o.w, o.x, o.y, o.z]),
                          np.array([msg.imu_angular_velocity.x, msg.imu_angular_velocity.y, msg.imu_angular_velocity.z]),
                          np.asarray(msg.joint_positions, dtype=np.float64),
-                         np.asarray(msg.joint_velocities, dtype=np.float64), robot_status=int(msg.status))
+                         np.asarray(msg.joint_velocities, dtype=np.float64), robot_status=int(msg.status),
+                         acc=_vec3(msg.imu_linear_acceleration))
             if res.command is not None:
                 self._send(res.command, t)
                 self.idle_ticks += 1
@@ -475,14 +491,19 @@ def main(argv: list[str] | None = None) -> int:
         node = TrackerNode()
         args = node.args
         notes = []
+        control_setup = None
         if args.mode == "realtime":
             notes = prepare_process(args.cpus or None)
-            # every thread so far (DDS) and the executor threads created after this get the placement
+            # every thread so far and the executor threads created after this get the nice value; DDS's own threads
+            # (they deliver the state and carry the targets) SCHED_FIFO two steps below rt_priority, the control thread
+            # alone rt_priority (measured beside a busy process: compute p99 2.4 ms against 5.0 ms at nice -5 only, and
+            # state -> command p99 ~3 ms once DDS's threads are FIFO too; the whole process at FIFO was worse, its
+            # action-server threads then fought the control thread for the GIL)
+            notes.append(f"threads: {lower_nice(args.nice)}")
             priority = parse_priority(str(args.rt_priority))
             if priority is not None:
-                notes.append(f"control threads: {raise_thread_priority(priority)}")
-            else:
-                notes.append(f"control threads: {lower_nice(args.nice)}")
+                notes.append(f"DDS threads: {threads_fifo(max(1, priority - 2))}")
+                control_setup = lambda: raise_thread_priority(priority)  # noqa: E731
             notes.append(freeze_heap())
 
         def on_stop() -> int:
@@ -496,7 +517,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         # the action server on a multi-threaded executor, the control path on its own (see TrackerNode)
         return Spin([(node, MultiThreadedExecutor(num_threads=3)), (node.control_node, SingleThreadedExecutor())],
-                    on_stop=on_stop, notes=notes)
+                    on_stop=on_stop, notes=notes, thread_setup=(None, control_setup))
     return run_node("tracker_node", build, argv)
 
 
