@@ -16,4 +16,8 @@ setup(
     maintainer_email="dev@styleg1.org",
     description="The G1 hardware path: the hardware bridge node and its safety machine over Unitree hg low-level messages, packed and CRC-checked as the robot does.",
     license="Apache-2.0",
+    # `ros2 run g1_hw_bridge <name>` where a ROS install exists (colcon puts these in lib/g1_hw_bridge/)
+    entry_points={"console_scripts": [
+            "g1_hw_bridge = g1_hw_bridge.node:main",
+    ]},
 )

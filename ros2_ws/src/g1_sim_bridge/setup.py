@@ -16,4 +16,10 @@ setup(
     maintainer_email="dev@styleg1.org",
     description="MuJoCo G1 simulator core (1 kHz PD, resets, pushes, domain randomisation) and its ROS bridge node.",
     license="Apache-2.0",
+    # `ros2 run g1_sim_bridge <name>` where a ROS install exists (colcon puts these in lib/g1_sim_bridge/)
+    entry_points={"console_scripts": [
+            "g1_sim_bridge = g1_sim_bridge.node:main",
+            "pose_commander = g1_sim_bridge.pose_commander:main",
+            "unitree_sim = g1_sim_bridge.unitree_sim:main",
+    ]},
 )

@@ -17,4 +17,8 @@ setup(
     description="Human motion (SMPL-22) to Unitree G1 29-DoF references: Pinocchio IK under joint limits, "
                 "planted feet, feasibility filter, batch cache and the ROS node.",
     license="Apache-2.0",
+    # `ros2 run retarget_node <name>` where a ROS install exists (colcon puts these in lib/retarget_node/)
+    entry_points={"console_scripts": [
+            "retarget_node = retarget_node.node:main",
+    ]},
 )

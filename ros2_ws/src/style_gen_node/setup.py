@@ -16,4 +16,8 @@ setup(
     maintainer_email="dev@styleg1.org",
     description="StyleG1 generator: motion representation, models, sampler and service node.",
     license="Apache-2.0",
+    # `ros2 run style_gen_node <name>` where a ROS install exists (colcon puts these in lib/style_gen_node/)
+    entry_points={"console_scripts": [
+            "style_gen_node = style_gen_node.node:main",
+    ]},
 )

@@ -16,4 +16,13 @@ setup(
     maintainer_email="dev@styleg1.org",
     description="Launch-less process graph, rosbag2 trial recording and bag reading for StyleG1.",
     license="Apache-2.0",
+    # `ros2 run styleg1_bringup <name>` where a ROS install exists (colcon puts these in lib/styleg1_bringup/)
+    entry_points={"console_scripts": [
+            "demo = styleg1_bringup.demo:main",
+            "trial = styleg1_bringup.trial:main",
+            "trial_recorder = styleg1_bringup.recorder:main",
+            "view = styleg1_bringup.view:main",
+            "soak = styleg1_bringup.soak:main",
+            "analysis = styleg1_bringup.analysis:main",
+    ]},
 )

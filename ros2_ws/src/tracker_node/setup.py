@@ -16,4 +16,8 @@ setup(
     maintainer_email="dev@styleg1.org",
     description="StyleG1 tracker: reference-preview policy and tracking node.",
     license="Apache-2.0",
+    # `ros2 run tracker_node <name>` where a ROS install exists (colcon puts these in lib/tracker_node/)
+    entry_points={"console_scripts": [
+            "tracker_node = tracker_node.node:main",
+    ]},
 )
