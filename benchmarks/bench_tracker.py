@@ -17,7 +17,7 @@ def run(num_envs: int = 192, steps: int = 48, rounds: int = 3) -> list[tuple[str
     torch.set_num_threads(1)
     bank = ReferenceBank([synthetic_reference(6.0)])
     n = num_envs * steps
-    # the training model (sparse constraint Jacobian) against the dense one it replaced (session 10), interleaved
+    # the training model (sparse constraint Jacobian) against the dense one it replaced, interleaved
     # in this process: single timings on this shared machine spread by +-25 %
     rates: dict[str, list[float]] = {"sparse": [], "auto": []}
     runs = {}
@@ -62,7 +62,7 @@ def run(num_envs: int = 192, steps: int = 48, rounds: int = 3) -> list[tuple[str
         ("train_env_steps_per_s", n / t_collect, f"env-steps/s (PPO collection, {num_envs} envs, 2 physics threads, "
          f"median of {rounds})"),
         ("train_env_steps_per_s_dense_jacobian", float(np.median(rates["auto"])),
-         "env-steps/s (the same with the dense Jacobian used until session 10, interleaved)"),
+         "env-steps/s (the same with the dense Jacobian it replaced, interleaved)"),
         ("train_env_speedup_sparse_vs_dense", float(np.median(rates["sparse"]) / np.median(rates["auto"])), "x"),
         ("train_time_share_physics", t_phys / total, "of collection (MuJoCo batch step, 4x5 ms)"),
         ("train_time_share_obs_reward", max(t_env - t_phys, 0.0) / total, "of collection (observation, reward, resets)"),

@@ -14,8 +14,7 @@ the tracker table.
    held-out test split: full model, regularisation ablations and the modulation-only baseline, FMD / CRA /
    SRA / FSF / A_pos / J_pos, and the simulated success rate of the generated walking-type motions
    retargeted to the G1 and tracked by the shipped policy (``--rollouts`` per motion).
-2. Tracker (paper table 3): every tracking policy that exists among the table's variants (over every content,
-   session 11), on the held-out real references of every content (retargeted test split) and on the stylized
+2. Tracker (paper table 3): every tracking policy that exists among the table's variants (over every content), on the held-out real references of every content (retargeted test split) and on the stylized
    references the full generator made in step 1, the same references and seeds for each policy; PD playback of
    the reference as the floor. ``make evaluate-tracker-table3`` is the table on generated references of every
    test content at lambda 0.5 and 1.
@@ -33,8 +32,8 @@ from pathlib import Path
 from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
 from training.generator.scores import JUDGES
 
-TRACKER_VARIANTS = {  # paper table 3 name -> checkpoint over every content (session 11; the walking-only variants
-    # of sessions 1-5 stay in models/tracker/{walk_generalist,sp_stylized,experts,cd_generalist} as their record)
+TRACKER_VARIANTS = {  # paper table 3 name -> checkpoint over every content (the walking-only variants stay in
+    # models/tracker/{walk_generalist,sp_stylized,experts,cd_generalist} as their record)
     "SP-original": Path("models/tracker/content_sp_original/policy.pt"),
     "SP-stylized": Path("models/tracker/content_sp_stylized/policy.pt"),
     "SE-only": Path("models/tracker/content_experts"),  # <cluster>/policy.pt, each reference by its cluster's expert

@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=None, help="schedule length (default: the node's sampler's)")
     ap.add_argument("--sampler", choices=SAMPLER_NAMES, default="content",
                     help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER); content-unlocked: without "
-                         "its foot lock; noise: sessions 4-7")
+                         "its foot lock; noise: the paper's DDIM from pure noise")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)

@@ -46,8 +46,8 @@ def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frame
 
 
 #: --sampler choices of the evaluation scripts: "content" (the node's sampler), "content-unlocked" (the same
-#: without the foot lock: the denoiser's own motion, sessions 8-10), "noise" (sessions 4-7: DDIM from pure
-#: noise, weight lambda).
+#: without the foot lock: the denoiser's own motion), "noise" (the paper's sampler: DDIM from pure noise, weight
+#: lambda).
 SAMPLER_NAMES: tuple[str, ...] = ("content", "content-unlocked", "noise")
 
 

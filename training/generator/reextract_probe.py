@@ -1,4 +1,4 @@
-"""Where the generated features and the served joints disagree (the report's "What FMD measures", session 11).
+"""Where the generated features and the served joints disagree (the report's "What FMD measures").
 
     python -m training.generator.reextract_probe --split val --actions 48 --out runs/reextract_probe.json
 

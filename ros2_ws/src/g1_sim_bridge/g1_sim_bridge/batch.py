@@ -63,7 +63,7 @@ class G1Batch:
             self.ctrl[:, a] = joint_targets
             self.batch.step(nstep=self.substeps)
             return
-        # every simulation steps substep by substep until the largest latency. Tried (session 10): one latency
+        # every simulation steps substep by substep until the largest latency. Tried and dropped: one latency
         # group at a time, each loaded twice per period: bit-identical, but 5-14 % slower at 192 simulations
         # (calls on subsets balance worse over the thread pool than whole-batch substeps cost in loads).
         lat = np.minimum(np.asarray(latency_steps, dtype=np.int64), self.substeps)

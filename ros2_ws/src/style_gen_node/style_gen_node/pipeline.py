@@ -41,7 +41,7 @@ class Sampler:
     The product sampler starts from the content clip's own latent noised to ``start`` of the schedule (SDEdit):
     measured on the dataset-2 validation protocol, the motion's quality is decided at high noise, where the
     denoiser leans on the trajectory alone, and starting there from real motion lowers FMD 836 -> 659 and FSF
-    0.0071 -> 0.0061 at equal or better SRA / CRA (reports/evaluation/report.md, 'Session 8'). Starting from
+    0.0071 -> 0.0061 at equal or better SRA / CRA (reports/evaluation/report.md, the sampler's lever table). Starting from
     the content keeps more of it, so the guidance weight is ``guidance_gain`` x lambda (2, chosen on validation so
     that lambda = 1 transfers the style as the pure-noise sampler did: SRA 79 vs 71 %). ``steps`` is the schedule's
     length; from ``start`` = 0.75 a 10-step schedule runs 8 steps (as good as 20 there: same SRA / CRA / FMD).
@@ -49,7 +49,7 @@ class Sampler:
     ``foot_lock`` pins each stance foot where it landed (``human_motion.foot_lock``: legs only, by two-bone IK,
     written back into the features so both outputs agree): the denoiser's motion slides its stance feet at 2.6x
     real clips, which a robot cannot do; on validation the lock takes FSF 0.0061 -> 0.0001 at unchanged SRA, CRA
-    and FMD (reports/evaluation/report.md, 'Session 11').
+    and FMD (reports/evaluation/report.md, the foot lock's table).
     """
 
     steps: int = 10
@@ -72,7 +72,7 @@ class Sampler:
 
 
 PRODUCT_SAMPLER = Sampler()
-NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0, foot_lock=False)  # sessions 4-7: DDIM from pure noise, weight = lambda
+NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0, foot_lock=False)  # the paper's: DDIM from pure noise, weight = lambda
 
 
 def default_model_dir() -> Path:

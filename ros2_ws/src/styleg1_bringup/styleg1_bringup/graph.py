@@ -2,7 +2,7 @@
 
 There is no `ros2 launch` on PyPI. Each node prints a READY line on stdout once it serves; the graph
 copies every process's output to a log file, waits for that line (or any other), and on stop sends SIGINT,
-then SIGTERM, then SIGKILL. Each process has its own session so a stray signal reaches only it; on Linux
+then SIGTERM, then SIGKILL. Each process leads a process group of its own so a stray signal reaches only it; on Linux
 each also asks the kernel for SIGTERM when the process that started it dies (PR_SET_PDEATHSIG), so a
 killed main job or test runner leaves no node running behind it.
 """
@@ -54,7 +54,7 @@ class NodeProcess:
         env["PYTHONUNBUFFERED"] = "1"
         self.log = open(self.log_path, "a", buffering=1)
         self.proc = subprocess.Popen(spec.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=env, text=True, start_new_session=True,
+                                     env=env, text=True, process_group=0,
                                      preexec_fn=_die_with_parent)
         self._reader = threading.Thread(target=self._pump, daemon=True, name=f"log-{spec.name}")
         self._reader.start()
