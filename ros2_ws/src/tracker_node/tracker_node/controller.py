@@ -15,10 +15,10 @@ import numpy as np
 
 from g1_robot import NUM_JOINTS, robot_table
 from g1_robot.reference import G1Reference
+from styleg1_common.geometry import yaw_from_wxyz
 from tracker_node.estimator import FootKinematics, LegOdometry
 from tracker_node.policy import (PolicyConfig, ProprioHistory, TrackerPolicy, action_to_target, assemble, load_policy,
                                  proprio_frame)
-from styleg1_common.geometry import yaw_from_wxyz
 from tracker_node.reference import PREVIEW_HORIZON_S, ReferenceBank
 
 # the reference fields the control law reads (preview, tracking error, targets): a splice may not change them in

@@ -72,6 +72,6 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) 
     truth = sim.data.qpos[0:3].copy()
     path = path_following(np.stack([ref.root_position[0], ref_end]), np.stack([np.r_[start_xy, 0.0], truth]))
     est_err = float(np.linalg.norm(ctl.odometry.xy[0] - truth[:2]))
-    return {"path": path, "estimate_error_m": est_err,"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
+    return {"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
             "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
-            "progress": res.progress, "ticks": ticks}
+            "progress": res.progress, "ticks": ticks, "path": path, "estimate_error_m": est_err}
