@@ -110,7 +110,7 @@ class LegOdometry:
         kinematics of the measured joints), ``quat_wxyz`` (M, 4) the IMU orientation as measured, for the robots
         ``ids`` (M of them; all N when None); ``acc`` (M, 3) the accelerometer's specific force (m/s^2, IMU frame),
         for the flight phases (None: always in contact)."""
-        # all robots: slices (no fancy-index copies; the node's N = 1 tick is ~40 us)
+        # all robots: slices (no fancy-index copies)
         ids = slice(None) if ids is None else np.atleast_1d(np.asarray(ids))
         R = quat_to_matrix_wxyz(np.asarray(quat_wxyz, dtype=np.float64))
         feet_w = np.asarray(feet_b, dtype=np.float64) @ R.transpose(0, 2, 1)
