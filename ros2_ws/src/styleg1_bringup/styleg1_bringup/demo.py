@@ -427,12 +427,10 @@ def window_percentiles(samples: list, window: tuple[float, float]) -> dict:
     latency while the robot was tracking, not while the graph started or the robot was reset."""
     import numpy as np
 
+    from styleg1_ros.realtime import percentiles_ms
+
     a = np.asarray(samples, dtype=np.float64).reshape(-1, 2)
-    v = a[(a[:, 0] >= window[0]) & (a[:, 0] <= window[1]), 1]
-    if not v.size:
-        return {}
-    return {"n": int(v.size), "p50_ms": float(np.percentile(v, 50)), "p99_ms": float(np.percentile(v, 99)),
-            "max_ms": float(v.max())}
+    return percentiles_ms(a[(a[:, 0] >= window[0]) & (a[:, 0] <= window[1]), 1] * 1e-3)
 
 
 def _library_ids() -> dict[str, list[str]]:

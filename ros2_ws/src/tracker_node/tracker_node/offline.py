@@ -64,11 +64,7 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) 
         sim.advance(CONTROL_PERIOD_S)
     assert res is not None
     # the reference's pelvis at the instant reached (a fall ends the comparison there)
-    t_end = float(np.clip(ctl.tr, 0.0, ref.duration))
-    f = t_end * ref.fps
-    f0 = int(np.floor(f))
-    f1 = min(f0 + 1, ref.num_frames - 1)
-    ref_end = (1 - (f - f0)) * ref.root_position[f0] + (f - f0) * ref.root_position[f1]
+    ref_end = ctl.bank.sample("root_pos", np.array([0]), np.array([min(max(ctl.tr, 0.0), ref.duration)]))[0]
     truth = sim.data.qpos[0:3].copy()
     path = path_following(np.stack([ref.root_position[0], ref_end]), np.stack([np.r_[start_xy, 0.0], truth]))
     est_err = float(np.linalg.norm(ctl.odometry.xy[0] - truth[:2]))
