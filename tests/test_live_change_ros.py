@@ -1,9 +1,10 @@
 """A live style change over DDS (issue 19, item 3): lambda changes twice while the G1 executes one walk.
 
-The main job's graph in lockstep, the bridge paced to the wall clock (``lockstep_speed:=1``: a lockstep trial
-otherwise runs ~4x faster than a change can be computed and would be over before the first one lands). A walk is
-started at lambda 0.5; at ~1.5 s of robot time it is changed to lambda 1 and, once the first splice has been
-passed, to lambda 0 in another style. The trial must complete without a stop, the tracker must end on the second
+The main job's graph in lockstep, the bridge paced to half the wall clock (``lockstep_speed:=0.5``: a lockstep
+trial otherwise runs ~4x faster than a change can be computed and would be over before the first one lands; at
+the wall clock's own pace a 2-core machine under load needs ~3.5 s per change, and two changes with their 1 s
+previews and leads no longer fit in one 9 s walk). A walk is started at lambda 0.5; at ~1.5 s of robot time it
+is changed to lambda 1 and, once the first splice has been passed, to lambda 0 in another style. The trial must complete without a stop, the tracker must end on the second
 change's reference, the frames before each splice must be the running reference's, and the largest joint-reference
 step around each splice must stay within 1.25x the running reference's own largest frame-to-frame step (measured:
 0.66-1.07x over 18 splice frames of two walks offline, reports/evaluation/live_change.md).
@@ -29,7 +30,7 @@ def job(tmp_path_factory):
     from styleg1_bringup.demo import MainJob
 
     out = tmp_path_factory.mktemp("live")
-    with MainJob(out, node_args={"g1_sim_bridge": ["-p", "lockstep_speed:=1.0"]}) as j:
+    with MainJob(out, node_args={"g1_sim_bridge": ["-p", "lockstep_speed:=0.5"]}) as j:
         j.start()
         yield j
 
@@ -69,16 +70,6 @@ def test_lambda_changed_twice_during_one_walk(job):
 
     at_frame(45)
     first = statuses[-1].reference_id
-    bad = [change(job, guidance_scale=math.nan), change(job, guidance_scale=99.0), change(job, guidance_scale=1.0,
-           blend_s=-1.0), change(job, guidance_scale=1.0, style="no-such-style")]
-    for r in bad:
-        assert not r.success and r.message, r
-    print("\nrefused while walking:", [r.message for r in bad])
-    # a reference the tracker has committed to cannot be replaced: the trial goes on unchanged
-    late = job.client.call(UpdateReference, "/tracker/update_reference",
-                           UpdateReference.Request(reference=refs[first], splice_frame=2), timeout=30)
-    assert not late.success and late.message.startswith("too late"), late.message
-
     c1 = change(job, guidance_scale=1.0)
     assert c1.success, c1.message
     print("change 1:", c1.message, f"({c1.change_time_s:.2f} s)")
@@ -86,11 +77,21 @@ def test_lambda_changed_twice_during_one_walk(job):
     c2 = change(job, guidance_scale=0.0, style="elderly")
     assert c2.success, c2.message
     print("change 2:", c2.message, f"({c2.change_time_s:.2f} s)")
+    # asked while the robot walks the second change's reference (after both changes, which need the robot time)
+    bad = [change(job, guidance_scale=math.nan), change(job, guidance_scale=99.0), change(job, guidance_scale=1.0,
+           blend_s=-1.0), change(job, guidance_scale=1.0, style="no-such-style")]
+    for r, why in zip(bad, ("guidance_scale nan", "guidance_scale 99", "blend_s -1", "unknown style id")):
+        assert not r.success and why in r.message, (why, r.message)
+    print("refused while walking:", [r.message for r in bad])
+    # a reference the tracker has committed to cannot be replaced: the trial goes on unchanged
+    late = job.client.call(UpdateReference, "/tracker/update_reference",
+                           UpdateReference.Request(reference=refs[first], splice_frame=2), timeout=30)
+    assert not late.success and late.message.startswith("too late"), late.message
     th.join(timeout=120)
     o = box["o"]
     assert o.success and o.reason == "completed", (o.reason, o.stages)
-    # lockstep_speed 1: the robot's clock did not run ahead of the wall clock (unpaced it runs ~4x faster)
-    assert o.timings["track_s"] >= 0.9 * o.tracked_s, (o.timings, o.tracked_s)
+    # lockstep_speed 0.5: the robot's clock ran at most half as fast as the wall clock (unpaced it runs ~4x faster)
+    assert o.timings["track_s"] >= 0.9 * 2.0 * o.tracked_s, (o.timings, o.tracked_s)
     assert c1.splice_frame > c1.committed_frame and c2.splice_frame > c2.committed_frame
     assert c2.splice_frame > c1.splice_frame + 15
     tracked = [s.reference_id for s in statuses if s.mode == TrackingStatus.MODE_TRACKING]
