@@ -8,7 +8,7 @@ PYTEST_ARGS ?=
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
 	train-content-experts distill-content evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts \
-	evaluate-tracker-table3 evaluate-tracker-walks
+	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -152,6 +152,11 @@ EVAL_ROLLOUTS ?= 4
 
 evaluate: references
 	@$(ENV) && python -m training.evaluate_all --actions $(EVAL_ACTIONS) --rollouts $(EVAL_ROLLOUTS) --out reports/evaluation
+
+# style judged on the robot's motion: the judges on real test clips and on their G1 references mapped back to the
+# skeleton (retarget_node.to_skeleton), the ceiling of every robot-side style figure
+evaluate-style-on-robot: references
+	@$(ENV) && python -m training.style_on_robot --split test --out reports/evaluation/style_on_robot.json
 
 evaluate-generator: setup
 	@$(ENV) && python -m training.generator.evaluate --actions $(EVAL_ACTIONS) --sim-rollouts 0 --out runs/eval_generator

@@ -220,6 +220,14 @@ def mapping_from_json(data: Mapping, dataset: str = "user") -> JointMapping:
     return JointMapping(dataset=dataset, sources=tuple(sources), notes="user joint map")
 
 
+#: Bone lengths (m, the bone ending at each joint, SMPL-22 order) of the data sets' rig: every clip of
+#: ``../shared/data`` (both data sets, 499 takes) has exactly these after the mapping to SMPL-22. The skeleton that
+#: non-human motion (the G1's, ``retarget_node.to_skeleton``) is re-posed on before the judges read it.
+DATA_RIG_BONE_LENGTHS: np.ndarray = np.array([
+    0.0, 0.0683, 0.0683, 0.1574, 0.3908, 0.3908, 0.045, 0.4099, 0.4099, 0.045, 0.1175, 0.1175,
+    0.1638, 0.1392, 0.1392, 0.0646, 0.0535, 0.0535, 0.2433, 0.2433, 0.2229, 0.2229])
+
+
 def bone_lengths(joints: np.ndarray) -> np.ndarray:
     """Length of the bone ending at each joint (root: 0), for ``(..., 22, 3)`` positions."""
     parents = np.array(SMPL22_PARENTS)
