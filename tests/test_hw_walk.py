@@ -40,7 +40,8 @@ def test_demo_walk_through_the_hardware_path_tracks_like_the_direct_bridge(tmp_p
     for robot in out:
         counts = decode_with_stock_mcap(tmp_path / robot / "bag")
         print(f"{robot} bag, stock mcap reader: {sum(counts.values())} messages decoded on {len(counts)} topics")
-        assert counts["/g1/state"] > 400 and counts["/reference"] >= 1 and counts["/tracker/status"] > 400
+        # one trial, one retargeting: its reference is published once (the service's; no second topic path)
+        assert counts["/g1/state"] > 400 and counts["/reference"] == 1 and counts["/tracker/status"] > 400
 
 
 def test_demo_bag_shows_the_robot_and_its_reference_in_rviz_terms(tmp_path):

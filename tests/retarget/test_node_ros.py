@@ -1,4 +1,5 @@
-"""retarget_node over real DDS in its own process: topic path, service path, bad input, late-joining subscriber."""
+"""retarget_node over real DDS in its own process: topic path (when asked for), service path, bad input, late-joining
+subscriber."""
 from __future__ import annotations
 
 import time
@@ -19,7 +20,8 @@ WALK = "dataset-2_walk_normal_001"
 @pytest.fixture()
 def node_graph(tmp_path):
     with Graph(tmp_path / "logs") as g:
-        g.start(python_module("retarget_node", "retarget_node.node"), wait_ready=60.0)
+        g.start(python_module("retarget_node", "retarget_node.node", "--ros-args", "-p", "retarget_topic:=true"),
+                wait_ready=60.0)
         yield g
 
 

@@ -4,7 +4,9 @@
   feasibility report); publish=true also publishes it on /reference. With ``splice_onto`` (the id of a reference
   this node produced; it keeps the last 16) the result is that reference up to ``splice_frame``, cross-faded into
   the new motion (``splice.py``): how a live style change continues the reference the robot is executing.
-- subscribes /style_gen/motion (HumanMotion): every motion that arrives is retargeted and published.
+- with ``-p retarget_topic:=true`` it also subscribes /style_gen/motion (HumanMotion): every motion that arrives
+  there is retargeted and published on /reference (a topic-only pipeline). Off by default: the main job retargets
+  each trial once, through the service, and a second data path would publish every trial's reference twice.
 - bad input (wrong skeleton or joint names, NaN, too few frames, wrong array sizes) -> success=false and a
   message saying what is wrong; on the topic path it is logged. The node keeps serving either way.
 Infeasible references are still returned/published, with feasibility.feasible=false and the reasons.
@@ -14,6 +16,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
+from dataclasses import dataclass
 
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -21,6 +24,7 @@ from style_msgs.msg import HumanMotion, RobotReference
 from style_msgs.srv import RetargetMotion
 
 from styleg1_ros.interfaces import SERVICES, TOPICS
+from styleg1_ros.params import declare_options, option
 from styleg1_ros.run import Spin, run_node
 
 from styleg1_ros.messages import reference_to_msg
@@ -36,24 +40,35 @@ SERVICE = "/retarget/retarget"
 assert SERVICE in SERVICES
 
 
+@dataclass
+class RetargetOptions:
+    """The node's ROS parameters (``--ros-args -p name:=value``)."""
+
+    retarget_topic: bool = option(False, "also retarget every motion published on /style_gen/motion and publish it on "
+                                  "/reference (off: references are made on request, /retarget/retarget, once per trial)")
+
+
 class RetargetNode(Node):
     KEEP_REFERENCES = 16  # references a splice can still name
 
     def __init__(self):
         super().__init__("retarget_node")
+        self.opts = declare_options(self, RetargetOptions)
         self.cfg = RetargetConfig()
         self.kin = g1_kinematics()
         self.checker = FeasibilityChecker()
         self.lock = threading.Lock()  # one retarget at a time (the model data are shared)
         self.pub = self.create_publisher(RobotReference, "/reference", TOPICS["/reference"].qos())
         self.create_service(RetargetMotion, SERVICE, self.on_request)
-        self.create_subscription(HumanMotion, "/style_gen/motion", self.on_motion, TOPICS["/style_gen/motion"].qos())
+        if self.opts.retarget_topic:
+            self.create_subscription(HumanMotion, "/style_gen/motion", self.on_motion,
+                                     TOPICS["/style_gen/motion"].qos())
         self.made: OrderedDict[str, object] = OrderedDict()  # reference id -> G1Reference, newest last
         self.served = 0
         self.failed = 0
         self.published = 0
-        self.get_logger().info(f"retarget node up: service {SERVICE}, publishes /reference (transient local), "
-                               f"listens on /style_gen/motion")
+        self.get_logger().info(f"retarget node up: service {SERVICE}, publishes /reference (transient local)"
+                               + (", retargets what arrives on /style_gen/motion" if self.opts.retarget_topic else ""))
 
     def _retarget(self, motion: HumanMotion, splice_onto: str = "", splice_frame: int = 0,
                   blend_frames: int = 0) -> tuple[RobotReference, float, str]:
