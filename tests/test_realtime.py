@@ -127,7 +127,9 @@ def test_sigterm_stops_the_main_job_its_nodes_and_writes_the_summary(tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 0, rest[-2000:]
+    # handled (not killed by the signal): the summary is written and the exit code says the trial did not succeed
+    assert p.returncode == 1, rest[-2000:]
+    assert "[demo] trial FAILED" in rest and "exit code 1" in rest, rest[-2000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["success"] is False
     assert "stopped by SIGTERM" in summary["reason"], summary["reason"]

@@ -384,7 +384,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                          "simulated G1 speaking Unitree's lowcmd / lowstate, i.e. the real robot's path")
     ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--out", type=Path, default=None)
-    ap.add_argument("--strict", action="store_true", help="exit 1 when the trial fails (default: 0 once the report is written)")
     ap.add_argument("--track-timeout", type=float, default=900.0, help="s of wall time the tracking stage may take")
     ap.add_argument("--params-file", type=Path, default=None,
                     help="ROS 2 parameters YAML given to every node (sections by node name, e.g. tracker_node: "
@@ -456,8 +455,15 @@ def main(argv: list[str] | None = None) -> int:
     for k in ("reference_metrics", "executed_metrics"):
         if k in summary:
             print(f"{k}: " + ", ".join(f"{n} {v:.4g}" for n, v in summary[k].items()))
-    print(f"[demo] run folder: {args.out} (bag/, trial.png, g1.mp4, summary.json, logs/)")
-    return 1 if args.strict and not summary["success"] else 0
+    hw = summary.get("hw_bridge") or {}
+    faults = hw.get("faults_during_trial", hw.get("faults", []))
+    if faults:  # the safety machine's own words, not only inside summary.json
+        print("[demo] hardware bridge safety faults: " + "; ".join(map(str, faults)), flush=True)
+    made = [n for n in ("bag/", "trial.png", "g1.mp4", "summary.json", "logs/") if (Path(args.out) / n).exists()]
+    print(f"[demo] run folder: {args.out} ({', '.join(made)})")
+    print(f"[demo] trial {'succeeded' if summary['success'] else 'FAILED: ' + str(summary.get('reason'))}; exit code "
+          f"{0 if summary['success'] else 1}", flush=True)
+    return 0 if summary["success"] else 1
 
 
 if __name__ == "__main__":
