@@ -5,7 +5,9 @@ check (style_gen_node.intensity).
 A rollout starts like a deployed trial (the tracker asks /g1/reset for the reference's first frame, placed on the
 ground: ``G1Reference.frame_pose``), draws the bridge's domain randomisation from its seed and gives the robot a
 horizontal velocity push every 1-3 s; success = the reference ran to its end with no fall, no divergence and no
-safety stop. Each rollout also reports its path (``styleg1_common.path``: the true pelvis against the reference's up to
+safety stop. With ``record`` the rollout also returns what the robot executed (the simulator's pelvis pose and joint
+angles at every control period, ``executed``: for the style judges, ``retarget_node.to_skeleton``). Each rollout also
+reports its path (``styleg1_common.path``: the true pelvis against the reference's up to
 the instant reached) and the error of the robot's own position estimate at the end (``estimate_error_m``).
 """
 from __future__ import annotations
@@ -33,7 +35,7 @@ def reset_like_the_bridge(sim, ref, frame: int) -> None:
               root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, place_on_ground=True)
 
 
-def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) -> dict:
+def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig(), record: bool = False) -> dict:
     """One seeded rollout of controller ``ctl`` on ``ref`` in ``sim`` (a ``g1_sim_bridge.sim.G1Sim``)."""
     rng = np.random.default_rng(seed)
     if cfg.randomize:
@@ -47,8 +49,11 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) 
     res = None
     ticks = 0
     start_xy = sim.data.qpos[0:2].copy()
+    trace: list[np.ndarray] = []
     for _ in range(steps):
         st = sim.state()
+        if record:
+            trace.append(sim.data.qpos.copy())
         res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status),
                        acc=st.imu_acc)
         if res.done:
@@ -68,6 +73,11 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig()) 
     truth = sim.data.qpos[0:3].copy()
     path = path_following(np.stack([ref.root_position[0], ref_end]), np.stack([np.r_[start_xy, 0.0], truth]))
     est_err = float(np.linalg.norm(ctl.odometry.xy[0] - truth[:2]))
-    return {"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
-            "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
-            "progress": res.progress, "ticks": ticks, "path": path, "estimate_error_m": est_err}
+    out = {"reference": ref.reference_id, "seed": seed, "success": bool(res.done and res.success),
+           "reason": res.reason if res.done else "did not finish", "tracking_error": res.tracking_error,
+           "progress": res.progress, "ticks": ticks, "path": path, "estimate_error_m": est_err}
+    if record:
+        qp = np.asarray(trace)
+        out["executed"] = {"fps": 1.0 / CONTROL_PERIOD_S, "root_pos": qp[:, 0:3],
+                           "root_quat_xyzw": qp[:, [4, 5, 6, 3]], "joint_pos": qp[:, sim.idx.qpos_adr]}
+    return out
