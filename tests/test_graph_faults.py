@@ -303,5 +303,19 @@ def test_a_bag_of_the_session_gives_the_full_report(job, tmp_path):
         assert rep[k]["a_pos"] > 0 and rep[k]["j_pos"] > 0 and rep[k]["fsf_m_per_frame"] >= 0, rep[k]
     assert rep["executed_metrics"]["fps"] == pytest.approx(50.0, rel=0.01)
     assert (tmp_path / "report" / "trial.png").stat().st_size > 10_000
+    # what the judges read at each stage (generated, G1 reference, executed), for the style and content asked for
+    st = rep["style"]
+    assert (st["style_label"], st["content_label"]) == (GOOD["style"], GOOD["content"]), st
+    assert len(st["judges"]) == 2, st
+    for judge in st["judges"].values():
+        assert set(judge) == {"generated", "reference", "executed"}, judge
+        for stage, v in judge.items():
+            assert abs(v["frames"] - 20 * GOOD["duration_s"]) <= 2, (stage, v)
+            assert 0.0 <= v["style_target_p"] <= v["style_named_p"] <= 1.0 and v["style_target"] == GOOD["style"]
+            assert v["style_hit"] == (v["style_named"] == GOOD["style"])
+    # the generated walk and its G1 reference are read as a walk by at least one judge (CRA 96 / 85 % on the
+    # test split; the executed motion's content is what the tracker still loses, reports/evaluation/report.md)
+    for stage in ("generated", "reference"):
+        assert any(j[stage]["content_hit"] for j in st["judges"].values()), (stage, st)
     print(f"\nreport of {bag.name}: tracker {rep['tracker']}, reference {rep['reference_metrics']}, "
-          f"executed {rep['executed_metrics']}")
+          f"executed {rep['executed_metrics']}, judges {[(k, v['style_named'], v['content_named']) for j in st['judges'].values() for k, v in j.items()]}")

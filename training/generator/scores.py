@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.paths import JUDGES as _JUDGES
+
 from .protocol import Action
 
 
@@ -75,7 +77,7 @@ def recognition_scores(net, ck: dict, feats: list[np.ndarray], actions: list[Act
             "SRA_content_style": sc["SRA_content_style"]}
 
 
-JUDGES = (Path("models/eval/motion_eval_net.pt"), Path("models/eval/judge_gru/motion_eval_net.pt"))
+JUDGES = tuple(Path(j) for j in _JUDGES)  # styleg1_common.paths.JUDGES
 
 
 def load_judges(paths=JUDGES) -> list[tuple]:

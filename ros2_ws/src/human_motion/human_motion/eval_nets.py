@@ -210,6 +210,23 @@ def score_clips(model: MotionEvalNet, clips: Sequence[np.ndarray | torch.Tensor]
     return res
 
 
+def judge_motion(model: MotionEvalNet, ck: dict, features: np.ndarray, style: str | None = None,
+                 content: str | None = None) -> dict:
+    """What one judge reads in one motion ``(T, 263)``: the style and content it names (top-1 of the clip's mean
+    window logits, the rule SRA / CRA count), its probability for each, and for ``style`` / ``content`` (labels of
+    the judge, e.g. the exemplar's style) the probability it gives them and whether it names them."""
+    out = score_clips(model, [features])
+    res: dict = {"frames": int(np.asarray(features).shape[0])}
+    for kind, labels, want in (("style", list(ck["styles"]), style), ("content", list(ck["contents"]), content)):
+        p = torch.softmax(torch.as_tensor(out[f"{kind}_logits"][0]), -1).numpy()
+        k = int(p.argmax())
+        res[f"{kind}_named"], res[f"{kind}_named_p"] = labels[k], float(p[k])
+        if want is not None and want in labels:
+            res[f"{kind}_target"], res[f"{kind}_target_p"] = want, float(p[labels.index(want)])
+            res[f"{kind}_hit"] = labels[k] == want
+    return res
+
+
 def accuracy(logits: np.ndarray, labels: Sequence[int] | np.ndarray) -> float:
     labels = np.asarray(labels)
     if len(labels) == 0:

@@ -170,8 +170,62 @@ def bag_report(bag_dir: Path, out_dir: Path, video: bool = True) -> dict:
                 rep["video"] = str(render_video(bag_dir, m, out_dir / "g1.mp4", ref=got[0] if got else None))
             except Exception as e:  # noqa: BLE001 - a missing GL/ffmpeg must not lose the report
                 rep["video"] = f"not rendered: {e}"
+    try:
+        rep["style"] = style_figures(bag_dir, got[0] if got else None, m if m.num_frames > 3 else None)
+    except Exception as e:  # noqa: BLE001 - a judge that cannot run must not lose the report
+        rep["style"] = {"reason": f"not computed: {type(e).__name__}: {e}"}
     write_json(out_dir / "report.json", rep)
     return rep
+
+
+def _labels(name: str) -> dict:
+    """A library id as it is, a data-set clip (path or name) by its labels, any other BVH by its stem."""
+    from human_motion.labels import LabelError, parse_clip_name, unify_style
+
+    stem = Path(str(name)).stem if str(name).lower().endswith(".bvh") or "/" in str(name) else str(name)
+    try:
+        dataset, content, raw, _ = parse_clip_name(stem)
+        return {"content": content, "style": unify_style(raw, dataset)}
+    except LabelError:
+        return {"content": stem, "style": stem}
+
+
+def style_figures(bag_dir: Path, ref=None, m: "ExecutedMotion | None" = None) -> dict:
+    """What the judges (``styleg1_common.paths.JUDGES``) read in the trial's motion at each stage: the generated
+    human motion (/style_gen/motion's features), its G1 reference and the executed motion (both mapped back to the
+    judges' skeleton, ``retarget_node.to_skeleton``): the style and content each judge names, its probability, and
+    whether it is the requested style (the exemplar's) and content. Motions shorter than 2 s are not judged (the
+    judges read 3 s windows)."""
+    from human_motion import eval_nets as E
+    from retarget_node.to_skeleton import reference_features, skeleton_features
+    from styleg1_common.paths import JUDGES, repo_root
+
+    hm = read_bag(bag_dir, ["/style_gen/motion"]).get("/style_gen/motion")
+    if hm is None or not len(hm):
+        return {"reason": "no /style_gen/motion in the bag: nothing says which style was asked for"}
+    content, style = str(hm["content"][-1]), str(hm["style"][-1])
+    want_c, want_s = _labels(content)["content"], _labels(style)["style"]
+    stages: dict[str, np.ndarray] = {}
+    dim = int(hm["feature_dim"][-1])
+    feats = np.asarray(hm["features"][-1], dtype=np.float32)
+    if dim and feats.size:
+        stages["generated"] = feats.reshape(-1, dim)
+    if ref is not None:
+        stages["reference"] = reference_features(ref)
+    if m is not None:
+        stages["executed"] = skeleton_features(m.root_position, m.root_orientation, m.joint_positions, m.fps)
+    out: dict = {"content": content, "style": style, "content_label": want_c, "style_label": want_s,
+                 "rule": "top-1 of the judge's mean window logits (as SRA / CRA count)", "judges": {}}
+    judges = [(j, repo_root() / j) for j in JUDGES]
+    for name, path in judges:
+        if not path.is_file():
+            out["judges"][name] = {"reason": f"{path}: no judge checkpoint"}
+            continue
+        net, ck = E.load_eval_net(path)
+        out["judges"][name] = {k: (E.judge_motion(net, ck, f, want_s, want_c) if len(f) >= 40 else
+                                   {"frames": int(len(f)), "reason": "shorter than 2 s: not judged"})
+                               for k, f in stages.items()}
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -330,7 +330,7 @@ def run(args: argparse.Namespace) -> dict:
 
     try:
         rep = bag_report(out / "bag", out, video=not args.no_video)
-        for k in ("reference_metrics", "executed_metrics", "path", "estimate", "video", "plot", "robot"):
+        for k in ("reference_metrics", "executed_metrics", "path", "estimate", "style", "video", "plot", "robot"):
             if k in rep:
                 summary[k] = rep[k]
     except Exception as e:  # noqa: BLE001 - a bag that cannot be analysed must not lose the summary
@@ -455,6 +455,12 @@ def main(argv: list[str] | None = None) -> int:
     for k in ("reference_metrics", "executed_metrics"):
         if k in summary:
             print(f"{k}: " + ", ".join(f"{n} {v:.4g}" for n, v in summary[k].items()))
+    for n, stages in enumerate((summary.get("style") or {}).get("judges", {}).values(), 1):
+        said = [f"{k} {v['style_named']} ({100 * v['style_named_p']:.0f} %) {v['content_named']}"
+                for k, v in stages.items() if "style_named" in v]
+        if said:
+            print(f"[demo] judge {n} reads (asked: {summary['style'].get('style_label')}, "
+                  f"{summary['style'].get('content_label')}): " + "; ".join(said), flush=True)
     hw = summary.get("hw_bridge") or {}
     faults = hw.get("faults_during_trial", hw.get("faults", []))
     if faults:  # the safety machine's own words, not only inside summary.json

@@ -22,6 +22,11 @@ def repo_root() -> Path:
 DEPLOYED_TRACKER_POLICY = "models/tracker/content_generalist/policy.pt"
 
 
+# The style and content judges (SRA / CRA / FMD): judge 1, the temporal-conv evaluation network; judge 2, a GRU
+# trained apart (training.eval_classifiers). Every style figure names the judge it comes from.
+JUDGES = ("models/eval/motion_eval_net.pt", "models/eval/judge_gru/motion_eval_net.pt")
+
+
 def deployed_tracker_policy() -> Path:
     return repo_root() / DEPLOYED_TRACKER_POLICY
 
