@@ -156,7 +156,7 @@ evaluate: references
 # style judged on the robot's motion: the judges on real test clips and on their G1 references mapped back to the
 # skeleton (retarget_node.to_skeleton), the ceiling of every robot-side style figure
 evaluate-style-on-robot: references
-	@$(ENV) && python -m training.style_on_robot --split test --out reports/evaluation/style_on_robot.json
+	@$(ENV) && python -m training.style_on_robot round-trip --split test --out reports/evaluation/style_on_robot.json
 
 evaluate-generator: setup
 	@$(ENV) && python -m training.generator.evaluate --actions $(EVAL_ACTIONS) --sim-rollouts 0 --out runs/eval_generator

@@ -21,7 +21,7 @@ tracker_node:
 style_gen_node:
   ros__parameters:
     denoiser: denoiser.pt
-    max_guidance: 5.0
+    max_intensity: 5.0
     max_steps: 1000
     queue_depth: 100
     threads: 1

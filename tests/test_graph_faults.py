@@ -154,18 +154,18 @@ def test_malformed_requests_are_refused_and_nothing_else_is_disturbed(job):
     c = job.client
     G = GenerateMotion.Request
     gen_cases = [
-        (G(content="", style="proud", guidance_scale=0.5), "empty"),
-        (G(content="walk", style="proud", guidance_scale=float("nan")), "finite"),
-        (G(content="walk", style="proud", guidance_scale=1e9), "out of range"),
-        (G(content="walk", style="proud", guidance_scale=0.5, steps=4_000_000_000), "out of range"),
-        (G(content="walk", style="proud", guidance_scale=0.5, duration_s=float("inf")), "duration_s"),
-        (G(content="walk", style="proud", guidance_scale=0.5, duration_s=1e6), "exceeds"),
-        (G(content="/etc/passwd.bvh", style="proud", guidance_scale=0.5), "outside the allowed roots"),
-        (G(content="../../../../etc/hostname.bvh", style="proud", guidance_scale=0.5), "outside the allowed roots"),
-        (G(content="README.md/", style="proud", guidance_scale=0.5), "not a BVH file"),
-        (G(content="walk", style="no-such-style", guidance_scale=0.5), "unknown style id"),
-        (G(content="walk", style="proud", guidance_scale=0.5, seed=-5), "seed"),
-        (G(content="x" * 100_000, style="proud", guidance_scale=0.5), "unknown content id"),
+        (G(content="", style="proud", style_intensity=0.5), "empty"),
+        (G(content="walk", style="proud", style_intensity=float("nan")), "finite"),
+        (G(content="walk", style="proud", style_intensity=1e9), "out of range"),
+        (G(content="walk", style="proud", style_intensity=0.5, steps=4_000_000_000), "out of range"),
+        (G(content="walk", style="proud", style_intensity=0.5, duration_s=float("inf")), "duration_s"),
+        (G(content="walk", style="proud", style_intensity=0.5, duration_s=1e6), "exceeds"),
+        (G(content="/etc/passwd.bvh", style="proud", style_intensity=0.5), "outside the allowed roots"),
+        (G(content="../../../../etc/hostname.bvh", style="proud", style_intensity=0.5), "outside the allowed roots"),
+        (G(content="README.md/", style="proud", style_intensity=0.5), "not a BVH file"),
+        (G(content="walk", style="no-such-style", style_intensity=0.5), "unknown style id"),
+        (G(content="walk", style="proud", style_intensity=0.5, seed=-5), "seed"),
+        (G(content="x" * 100_000, style="proud", style_intensity=0.5), "unknown content id"),
     ]
     for req, text in gen_cases:
         r = c.call(GenerateMotion, "/style_gen/generate", req, timeout=60)
@@ -226,7 +226,7 @@ def test_fifty_generate_requests_four_at_a_time_are_all_answered_with_flat_memor
     from styleg1_bringup.client import GraphClient
 
     pid = job.graph.nodes["style_gen_node"].proc.pid
-    req = dict(content="walk", style="proud", guidance_scale=0.5, steps=10, duration_s=2.0)
+    req = dict(content="walk", style="proud", style_intensity=0.5, steps=10, duration_s=2.0)
     answers: list = []
     rss: list[tuple[int, float]] = []
     lock = threading.Lock()

@@ -42,7 +42,7 @@ def change(job, **kw):
 
 
 def test_a_change_with_no_trial_running_is_refused(job):
-    r = change(job, guidance_scale=1.0)
+    r = change(job, style_intensity=1.0)
     assert not r.success and "no trial is running" in r.message, r.message
 
 
@@ -70,17 +70,17 @@ def test_lambda_changed_twice_during_one_walk(job):
 
     at_frame(45)
     first = statuses[-1].reference_id
-    c1 = change(job, guidance_scale=1.0)
+    c1 = change(job, style_intensity=1.0)
     assert c1.success, c1.message
     print("change 1:", c1.message, f"({c1.change_time_s:.2f} s)")
     at_frame(c1.splice_frame + 16)
-    c2 = change(job, guidance_scale=0.0, style="elderly")
+    c2 = change(job, style_intensity=0.0, style="elderly")
     assert c2.success, c2.message
     print("change 2:", c2.message, f"({c2.change_time_s:.2f} s)")
     # asked while the robot walks the second change's reference (after both changes, which need the robot time)
-    bad = [change(job, guidance_scale=math.nan), change(job, guidance_scale=99.0), change(job, guidance_scale=1.0,
-           blend_s=-1.0), change(job, guidance_scale=1.0, style="no-such-style")]
-    for r, why in zip(bad, ("guidance_scale nan", "guidance_scale 99", "blend_s -1", "unknown style id")):
+    bad = [change(job, style_intensity=math.nan), change(job, style_intensity=99.0), change(job, style_intensity=1.0,
+           blend_s=-1.0), change(job, style_intensity=1.0, style="no-such-style")]
+    for r, why in zip(bad, ("style_intensity nan", "style_intensity 99", "blend_s -1", "unknown style id")):
         assert not r.success and why in r.message, (why, r.message)
     print("refused while walking:", [r.message for r in bad])
     # a reference the tracker has committed to cannot be replaced: the trial goes on unchanged
@@ -109,7 +109,7 @@ def test_lambda_changed_twice_during_one_walk(job):
     # the graph keeps serving after all of it (asked a moment after the trial's end: a request in the same
     # millisecond may be handled before the tracker's final status, and is then refused for the trial's end instead)
     time.sleep(0.5)
-    r = change(job, guidance_scale=1.0)
+    r = change(job, style_intensity=1.0)
     assert not r.success and "no trial is running" in r.message
     o2 = job.trial("walk", "proud", guidance=0.5, seed=1, duration_s=2.0)
     assert o2.success, (o2.reason, o2.stages)

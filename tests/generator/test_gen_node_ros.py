@@ -50,7 +50,7 @@ def test_untrained_node_refuses_clearly(untrained_dir, tmp_path):
         g.start(_node(untrained_dir), wait_ready=60)
         c = Client()
         try:
-            r = c.call(content="walk", style="proud", guidance_scale=1.0, seed=0, steps=10, duration_s=2.0)
+            r = c.call(content="walk", style="proud", style_intensity=1.0, seed=0, steps=10, duration_s=2.0)
             assert not r.success
             assert r.message.startswith("generator not trained:") and "run: python -m training.generator.train_vae" in r.message
             assert r.motion.num_frames == 0
@@ -65,18 +65,18 @@ def test_node_generates_refuses_bad_input_and_queues_concurrent_requests(tiny_di
         c = Client()
         try:
             c.subscribe()
-            r = c.call(content="walk", style="proud", guidance_scale=1.5, seed=1, steps=10, duration_s=3.0)
+            r = c.call(content="walk", style="proud", style_intensity=1.5, seed=1, steps=10, duration_s=3.0)
             assert r.success, r.message
             m = r.motion
             assert m.num_frames == 60 and m.fps == pytest.approx(20.0)
             assert len(m.joint_names) == 22 and len(m.positions) == 60 * 22 * 3
             assert m.feature_dim == 263 and len(m.features) == 60 * 263
             assert m.content == "walk" and m.style == "proud" and m.seed == 1
-            assert m.guidance_scale == pytest.approx(1.5) and r.generation_time_s > 0
+            assert m.style_intensity == pytest.approx(1.5) and r.generation_time_s > 0
             assert c.wait_until(lambda: len(c.motions) >= 1, 10), "nothing published on /style_gen/motion"
 
             for kw, text in ((dict(content="nope", style="proud"), "unknown content id"),
-                             (dict(content="walk", style="proud", guidance_scale=float("nan")), "guidance_scale is nan"),
+                             (dict(content="walk", style="proud", style_intensity=float("nan")), "style_intensity is nan"),
                              (dict(content="walk", style="/etc/passwd"), "outside the allowed roots"),
                              (dict(content="walk", style="proud", steps=5000), "steps 5000 out of range")):
                 r = c.call(**kw)
@@ -84,11 +84,11 @@ def test_node_generates_refuses_bad_input_and_queues_concurrent_requests(tiny_di
             assert g.nodes["style_gen_node"].alive
 
             # still serving: the next good request, with the content's own length (6 s)
-            r = c.call(content="walk", style="proud", guidance_scale=1.0, seed=2, steps=5)
+            r = c.call(content="walk", style="proud", style_intensity=1.0, seed=2, steps=5)
             assert r.success and r.motion.num_frames == 120, r.message
 
             # concurrent requests are queued, not dropped
-            futs = [c.send(content="walk", style="proud", guidance_scale=1.0, seed=10 + i, steps=20,
+            futs = [c.send(content="walk", style="proud", style_intensity=1.0, seed=10 + i, steps=20,
                            duration_s=1.0 + 0.5 * i) for i in range(8)]
             assert c.wait_until(lambda: all(f.done() for f in futs), 60), \
                 f"{sum(f.done() for f in futs)}/8 concurrent requests answered"

@@ -59,8 +59,8 @@ def test_the_data_sets_own_style_names_resolve_to_the_library_ids(svc):
     (Request("jog", "proud"), "unknown content id 'jog'"),
     (Request("walk", "shy"), "unknown style id 'shy'"),
     (Request("", "proud"), "content is empty"),
-    (Request("walk", "proud", float("nan")), "guidance_scale is nan"),
-    (Request("walk", "proud", -0.5), "guidance_scale -0.5 out of range"),
+    (Request("walk", "proud", float("nan")), "style_intensity is nan"),
+    (Request("walk", "proud", -0.5), "style_intensity -0.5 out of range"),
     (Request("walk", "proud", 7.0), "out of range [0, 5]"),
     (Request("walk", "proud", 1.0, -1), "seed -1"),
     (Request("walk", "proud", 1.0, 0, 1001), "steps 1001 out of range"),
@@ -101,7 +101,7 @@ def test_untrained_or_missing_checkpoints_are_refused(untrained_dir, tmp_path):
     r = s.handle(Request("walk", "proud"))
     assert not r.success and r.message.startswith("generator not trained:") and "missing" in r.message
     # scalar validation still comes first
-    assert "guidance_scale is nan" in s.handle(Request("walk", "proud", math.nan)).message
+    assert "style_intensity is nan" in s.handle(Request("walk", "proud", math.nan)).message
 
 
 def test_mismatched_checkpoint_set_is_refused(tiny_dir, tmp_path):

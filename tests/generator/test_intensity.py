@@ -50,12 +50,12 @@ def test_the_service_chooses_an_executable_intensity():
     assert not s.not_trained, s.not_trained  # the repository ships the checkpoints
     r = s.handle(Request("walk", "proud", 1.0, 0, 0, 3.0, "", True, 0.9))
     assert r.success, r.message
-    assert 0.0 <= r.guidance_scale <= 1.0 and r.predicted_success >= 0.9 and r.intensity_trials
-    assert r.intensity_trials[-1].startswith(f"lambda {r.guidance_scale:g}: chosen") and "auto lambda" in r.message
+    assert 0.0 <= r.style_intensity <= 1.0 and r.predicted_success >= 0.9 and r.intensity_trials
+    assert r.intensity_trials[-1].startswith(f"lambda {r.style_intensity:g}: chosen") and "auto lambda" in r.message
     # bad input for the new fields: a clear error, and the service keeps serving
     for req, needle in ((Request("walk", "proud", 1.0, 0, 0, 3.0, "", True, float("nan")), "min_success"),
                         (Request("walk", "proud", 1.0, 0, 0, 3.0, "", True, 1.5), "min_success"),
-                        (Request("walk", "proud", 1.0, 0, 0, 3.0, "", False, 0.9), "auto_guidance")):
+                        (Request("walk", "proud", 1.0, 0, 0, 3.0, "", False, 0.9), "auto_intensity")):
         bad = s.handle(req)
         assert not bad.success and needle in bad.message, bad.message
     assert s.handle(Request("walk", "proud", 0.5, 0, 0, 2.0)).success

@@ -54,7 +54,7 @@ def joints_to_human_motion(joints: np.ndarray, fps: float, msg_cls=None, motion_
         from style_msgs.msg import HumanMotion as msg_cls  # noqa: N813
     m = msg_cls()
     m.motion_id, m.content, m.style = motion_id, content, style
-    m.guidance_scale, m.seed = float("nan"), -1
+    m.style_intensity, m.seed = float("nan"), -1
     m.fps = float(fps)
     m.num_frames = int(joints.shape[0])
     m.joint_names = list(SMPL22_JOINT_NAMES)

@@ -58,7 +58,7 @@ class GenOptions:
                         choices=MODELS)
     denoiser: str = option("denoiser.pt", "denoiser checkpoint file in model_dir (e.g. denoiser_mcm_ldm.pt)")
     allowed_root: list[str] = option([], "folders BVH paths may come from (default: shared data root and repo)")
-    max_guidance: float = option(5.0, "largest guidance scale a request may ask for", lo=0.0, hi=50.0)
+    max_intensity: float = option(5.0, "largest style intensity lambda a request may ask for", lo=0.0, hi=50.0)
     max_steps: int = option(1000, "most sampling steps a request may ask for", lo=1, hi=1000)
     default_steps: int = option(PRODUCT_SAMPLER.steps, "DDIM schedule length of a request that asks for 0 (10 from "
                                 "the content at 0.75 runs 8 steps: as good as 20, reports/evaluation/report.md)",
@@ -82,7 +82,7 @@ def to_msg(res: Result, stamp) -> HumanMotion:
     m.header.frame_id = "world"
     m.motion_id = res.motion_id
     m.content, m.style = res.content, res.style
-    m.guidance_scale, m.seed = float(res.guidance_scale), int(res.seed)
+    m.style_intensity, m.seed = float(res.style_intensity), int(res.seed)
     m.fps, m.num_frames = float(res.fps), res.num_frames
     m.joint_names = list(SMPL22_JOINT_NAMES)
     m.positions = res.positions.reshape(-1).tolist()
@@ -101,7 +101,7 @@ class StyleGenNode(Node):
         roots = [Path(r) for r in args.allowed_root] or [data_root(), repo_root()]
         sampler = Sampler(steps=args.default_steps, start=args.sampler_start, guidance_gain=args.guidance_gain,
                           foot_lock=args.foot_lock)
-        cfg = ServiceConfig(allowed_roots=roots, max_guidance=args.max_guidance, max_steps=args.max_steps,
+        cfg = ServiceConfig(allowed_roots=roots, max_intensity=args.max_intensity, max_steps=args.max_steps,
                             sampler=sampler)
         self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser, args.model)
         spec = TOPICS["/style_gen/motion"]
@@ -117,12 +117,12 @@ class StyleGenNode(Node):
             log.info(f"generator loaded: {self.core.bundle.info}; allowed roots {[str(r) for r in self.core.roots]}")
 
     def on_generate(self, req: GenerateMotion.Request, res: GenerateMotion.Response) -> GenerateMotion.Response:
-        r = self.core.handle(Request(req.content, req.style, float(req.guidance_scale), int(req.seed),
+        r = self.core.handle(Request(req.content, req.style, float(req.style_intensity), int(req.seed),
                                      int(req.steps), float(req.duration_s), str(req.style_parts),
-                                     bool(req.auto_guidance), float(req.min_success)))
+                                     bool(req.auto_intensity), float(req.min_success)))
         self.served += 1
         res.success, res.message, res.generation_time_s = r.success, r.message, float(r.generation_time_s)
-        res.chosen_guidance, res.predicted_success = float(r.guidance_scale), float(r.predicted_success)
+        res.chosen_intensity, res.predicted_success = float(r.style_intensity), float(r.predicted_success)
         res.intensity_trials = list(r.intensity_trials)
         if r.success:
             res.motion = to_msg(r, self.get_clock().now().to_msg())
@@ -225,7 +225,7 @@ class LiveChange:
                                  f"{st.frame / REFERENCE_FPS:.1f} s of {(frames - 1) / 20.0:.1f} s, and a change takes "
                                  f"effect {plan.splice_frame / REFERENCE_FPS - st.frame / REFERENCE_FPS:.1f} s later "
                                  f"(the 1 s preview + a {plan.lead_s:.1f} s lead)")
-            r = self.gen.core.change(ChangeRequest(motion_id, plan.from_frame, float(req.guidance_scale),
+            r = self.gen.core.change(ChangeRequest(motion_id, plan.from_frame, float(req.style_intensity),
                                                    str(req.style), blend_frames=int(round(blend / REFERENCE_FPS * 20.0))))
             if not r.success:
                 raise ValueError(r.message)

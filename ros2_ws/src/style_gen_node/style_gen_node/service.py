@@ -1,7 +1,7 @@
 """Request validation and handling of the generate service, independent of ROS (node.py wraps it).
 
 A request names content and style each either by library id (``walk``, ``proud``) or by a BVH path
-under one of the allowed roots, plus guidance scale, seed, DDIM steps and duration. Every problem is
+under one of the allowed roots, plus the style intensity lambda, seed, DDIM steps and duration. Every problem is
 answered with ``success=False`` and a message saying what is wrong; :meth:`GeneratorService.handle`
 never raises. Without a trained, consistent checkpoint set every request is refused with
 "generator not trained: run ..." rather than answered with noise.
@@ -39,7 +39,7 @@ class RequestError(ValueError):
 @dataclass
 class ServiceConfig:
     allowed_roots: list[Path] = field(default_factory=lambda: [data_root(), repo_root()])
-    max_guidance: float = 5.0
+    max_intensity: float = 5.0
     max_steps: int = 1000
     # how lambda becomes a sampling run (pipeline.Sampler: start from the content at 0.75, weight 2 lambda, a
     # 10-step schedule); a request's steps = 0 takes the sampler's
@@ -56,12 +56,12 @@ class ServiceConfig:
 class Request:
     content: str
     style: str
-    guidance_scale: float = 1.0
+    style_intensity: float = 1.0
     seed: int = 0
     steps: int = 0
     duration_s: float = 0.0
     style_parts: str = ""  # "" whole body, "upper" or "lower" (human_motion.parts)
-    auto_guidance: bool = False  # the largest lambda <= guidance_scale whose motion stays executable (intensity.py)
+    auto_intensity: bool = False  # the largest lambda <= style_intensity whose motion stays executable (intensity.py)
     min_success: float = 0.0     # auto: predicted tracking success bound (0 = default 0.95)
 
 
@@ -71,7 +71,7 @@ class ChangeRequest:
 
     motion_id: str
     from_frame: int              # first frame (generator frame rate) that may change
-    guidance_scale: float
+    style_intensity: float
     style: str = ""              # "" = the motion's own style
     blend_frames: int = 10       # cross-fade from the running motion into the regenerated one (generator frames)
 
@@ -110,7 +110,7 @@ class Result:
     generation_time_s: float = 0.0
     content: str = ""
     style: str = ""
-    guidance_scale: float = float("nan")
+    style_intensity: float = float("nan")
     seed: int = -1
     predicted_success: float = float("nan")     # auto lambda: of the chosen motion
     intensity_trials: list[str] = field(default_factory=list)  # auto lambda: every candidate and its verdict
@@ -235,11 +235,11 @@ class GeneratorService:
             v = getattr(req, name)
             if not isinstance(v, str) or not v.strip():
                 raise RequestError(f"{name} is empty: give a library id or a BVH path")
-        g = float(req.guidance_scale)
+        g = float(req.style_intensity)
         if not math.isfinite(g):
-            raise RequestError(f"guidance_scale is {g}: must be a finite number in [0, {c.max_guidance:g}]")
-        if not 0.0 <= g <= c.max_guidance:
-            raise RequestError(f"guidance_scale {g:g} out of range [0, {c.max_guidance:g}]")
+            raise RequestError(f"style_intensity is {g}: must be a finite number in [0, {c.max_intensity:g}]")
+        if not 0.0 <= g <= c.max_intensity:
+            raise RequestError(f"style_intensity {g:g} out of range [0, {c.max_intensity:g}]")
         seed = int(req.seed)
         if seed < 0:
             raise RequestError(f"seed {seed} must be >= 0")
@@ -252,10 +252,10 @@ class GeneratorService:
         if not math.isfinite(dur) or dur < 0.0:
             raise RequestError(f"duration_s {dur} must be finite and >= 0 (0 = the content's length)")
         ms = float(req.min_success)
-        if req.auto_guidance and not (math.isfinite(ms) and 0.0 <= ms <= 1.0):
+        if req.auto_intensity and not (math.isfinite(ms) and 0.0 <= ms <= 1.0):
             raise RequestError(f"min_success {ms} must be in [0, 1] (0 = the default 0.95)")
-        if not req.auto_guidance and ms != 0.0:
-            raise RequestError("min_success is the auto_guidance bound: set auto_guidance, or leave it 0")
+        if not req.auto_intensity and ms != 0.0:
+            raise RequestError("min_success is the auto_intensity bound: set auto_intensity, or leave it 0")
         return g, seed, steps, dur
 
     def _path(self, spec: str, role: str) -> Path:
@@ -388,7 +388,7 @@ class GeneratorService:
             return (*self._finish_motion(z, x, req.style_parts), z)
 
         predicted, trials = float("nan"), []
-        if req.auto_guidance:
+        if req.auto_intensity:
             g, predicted, trials, (feats, joints, z) = self._auto(gen, g, req, content.label)
             notes.append(f"auto lambda: {g:g} chosen (predicted success {100 * predicted:.0f} %)")
         else:
@@ -400,11 +400,11 @@ class GeneratorService:
             msg = f"generated {T} frames ({T / FPS:g} s) by the Motion Puzzle-style baseline, style codes at {g:g}"
         elif kind == "motion_diffuse":
             msg = (f"generated {T} frames ({T / FPS:g} s) by the MotionDiffuse-style baseline from the labels "
-                   f"({content.label}, {style.label}), guidance {g:g}, seed {seed}")
+                   f"({content.label}, {style.label}), lambda {g:g}, seed {seed}")
         else:
             how = (f"from the content noised to {sampler.start:g}, guidance weight {sampler.weight(g):g}"
                    if sampler.start > 0 else f"guidance weight {sampler.weight(g):g}")
-            msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, guidance {g:g} ({how}), seed {seed}"
+            msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, lambda {g:g} ({how}), seed {seed}"
         if notes:
             msg += "; " + "; ".join(notes)
         motion_id = self._remember(Generation("", content.label, x, latent, style.label, emb, g, seed, steps,
@@ -438,7 +438,7 @@ class GeneratorService:
 
     # ------------------------------------------------------------------ live change
     def change(self, req: ChangeRequest) -> Result:
-        """Regenerate motion ``req.motion_id`` from ``req.from_frame`` on at intensity ``req.guidance_scale`` (and
+        """Regenerate motion ``req.motion_id`` from ``req.from_frame`` on at intensity ``req.style_intensity`` (and
         style ``req.style`` if given): same content, seed and sampler, the latent tokens that write only frames before
         ``from_frame`` held fixed (inpainting), so the new motion agrees with what has been executed. The result is the
         served motion up to ``from_frame`` exactly, then a ``blend_frames`` smoothstep cross-fade of the joint
@@ -447,10 +447,10 @@ class GeneratorService:
         (measured: 6 of 128 such G1 blends infeasible). Never raises."""
         t0 = time.perf_counter()
         try:
-            g = float(req.guidance_scale)
+            g = float(req.style_intensity)
             c = self.config
-            if not math.isfinite(g) or not 0.0 <= g <= c.max_guidance:
-                raise RequestError(f"guidance_scale {g} must be a finite number in [0, {c.max_guidance:g}]")
+            if not math.isfinite(g) or not 0.0 <= g <= c.max_intensity:
+                raise RequestError(f"style_intensity {g} must be a finite number in [0, {c.max_intensity:g}]")
             if self.not_trained:
                 raise RequestError(self.not_trained)
             with self.lock:
@@ -490,7 +490,7 @@ class GeneratorService:
                 feats, joints = crossfade(old.features, feats, k, nb), crossfade(old.joints, joints, k, nb)
                 motion_id = self._remember(Generation("", old.content_label, old.x, old.content_latent, style_label,
                                                       emb, g, old.seed, old.steps, old.style_parts, z, feats, joints))
-            msg = (f"regenerated {old.motion_id} from frame {k} ({k / FPS:.2f} s) of {T} at guidance {g:g}"
+            msg = (f"regenerated {old.motion_id} from frame {k} ({k / FPS:.2f} s) of {T} at lambda {g:g}"
                    f"{'' if style_label == old.style_label else f', style {style_label}'}; "
                    + (f"{kept} latent tokens before it kept" if last is not None else
                       "latent not aligned in time: nothing kept, the splice alone joins the motions"))

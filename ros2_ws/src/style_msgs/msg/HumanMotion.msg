@@ -5,7 +5,7 @@ std_msgs/Header header
 string motion_id            # unique id of this motion (e.g. "gen-<uuid>" or the library id)
 string content              # content label or source ("walk", "/data/x.bvh")
 string style                # style label or source of the exemplar
-float32 guidance_scale      # classifier-free guidance scale lambda used (NaN if not generated)
+float32 style_intensity     # the lambda it was generated at (GenerateMotion.srv; NaN if not generated)
 int64 seed                  # sampler seed (-1 if not generated)
 
 float32 fps                 # frames per second (generator: 20)

@@ -420,7 +420,7 @@ def _video_title(bag_dir: Path) -> str:
     def short(v) -> str:
         return Path(str(v)).stem if "/" in str(v) else str(v)
 
-    g = float(hm["guidance_scale"][-1])
+    g = float(hm["style_intensity"][-1])
     return (f"StyleG1   content {short(hm['content'][-1])}   style {short(hm['style'][-1])}"
             + (f"   lambda {g:.2f}" if math.isfinite(g) else "") + f"   seed {int(hm['seed'][-1])}")
 

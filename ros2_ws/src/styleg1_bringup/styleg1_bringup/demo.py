@@ -1,6 +1,6 @@
 """The main job: stylized motion -> G1 reference -> tracked on the simulated G1 -> rosbag2 + report.
 
-    python -m styleg1_bringup.demo [--content walk|CLIP|file.bvh] [--style proud|file.bvh] [--guidance 0.5]
+    python -m styleg1_bringup.demo [--content walk|CLIP|file.bvh] [--style proud|file.bvh] [--intensity 0.5]
                                    [--seed 0] [--duration 0] [--realtime] [--robot sim|unitree-sim] [--no-video]
                                    [--out runs/demo-...]
 
@@ -228,7 +228,7 @@ class MainJob:
             if why:
                 raise StageAborted(why)
             t = time.monotonic()
-            req = GenerateMotion.Request(content=content, style=style, guidance_scale=float(guidance), seed=int(seed),
+            req = GenerateMotion.Request(content=content, style=style, style_intensity=float(guidance), seed=int(seed),
                                          steps=int(steps), duration_s=float(duration_s))
             gen = self.client.call(GenerateMotion, "/style_gen/generate", req, timeout=300, abort=abort,
                                    resend_after=60.0)
@@ -304,7 +304,7 @@ def run(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=False)
     t_all = time.monotonic()
-    summary: dict = {"content": args.content, "style": args.style, "guidance_scale": args.guidance, "seed": args.seed,
+    summary: dict = {"content": args.content, "style": args.style, "style_intensity": args.guidance, "seed": args.seed,
                      "robot": getattr(args, "robot", "sim"),
                      "clock_mode": "realtime" if args.realtime else "lockstep", "success": False, "reason": ""}
     timings: dict = {}
@@ -372,8 +372,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="styleg1_bringup.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--content", default=DEFAULT_CONTENT, help="library id, data-set clip name, or BVH path")
     ap.add_argument("--style", default=DEFAULT_STYLE, help="library style id, or a BVH exemplar path")
-    ap.add_argument("--guidance", type=float, default=0.5,
-                    help="style intensity lambda in [0, 3] (the sampler's guidance weight is 2 lambda)")
+    ap.add_argument("--intensity", "--guidance", dest="guidance", type=float, default=0.5,
+                    help="style intensity lambda (GenerateMotion.style_intensity): 0 the content as it is, 1 the "
+                         "exemplar's style; up to the node's max_intensity, 5 (the sampler's guidance weight is 2 "
+                         "lambda)")
     ap.add_argument("--list", action="store_true", help="print the library's content and style ids and exit")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=0, help="DDIM schedule length (0: the node's default, 10)")
@@ -395,8 +397,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from style_gen_node.service import ServiceConfig
 
     limits = ServiceConfig()
-    if not 0.0 <= args.guidance <= limits.max_guidance:
-        ap.error(f"--guidance {args.guidance:g}: lambda must lie in [0, {limits.max_guidance:g}]")
+    if not 0.0 <= args.guidance <= limits.max_intensity:
+        ap.error(f"--intensity {args.guidance:g}: lambda must lie in [0, {limits.max_intensity:g}]")
     if not 0 <= args.steps <= limits.max_steps:
         ap.error(f"--steps {args.steps}: 0 (the default, {limits.sampler.steps}) or 1..{limits.max_steps}")
     if not args.duration >= 0.0:

@@ -61,7 +61,7 @@ def _malformed(job: MainJob) -> tuple[int, int]:
 
     refused = 0
     reqs = [(GenerateMotion, "/style_gen/generate", GenerateMotion.Request(content="walk", style="proud",
-                                                                            guidance_scale=float("nan"))),
+                                                                            style_intensity=float("nan"))),
             (GenerateMotion, "/style_gen/generate", GenerateMotion.Request(content="no-such-clip", style="proud")),
             (RetargetMotion, "/retarget/retarget", RetargetMotion.Request(motion=HumanMotion()))]
     for srv, name, req in reqs:
