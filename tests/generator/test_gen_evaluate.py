@@ -81,7 +81,7 @@ def test_vae_ceiling_of_the_shipped_vae(shared_data, capsys):
     """What the shipped VAE keeps of held-out clips, the bound on every denoiser that the models card states:
     style and content recognisable well above chance but not more than in the clips themselves, and the
     stance feet (the query-token VAE it replaced kept 1.5 % contact frames, real motion 54 %)."""
-    from training.generator import vae_ceiling
+    from training.experiments import vae_ceiling
 
     assert vae_ceiling.main(["--data", str(shared_data), "--threads", "1"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -6,7 +6,7 @@ import json
 
 
 def test_reextract_probe_on_four_actions(shared_data, tmp_path):
-    from training.generator.reextract_probe import main
+    from training.experiments.reextract_probe import main
 
     out = tmp_path / "probe.json"
     assert main(["--split", "val", "--actions", "4", "--sigmas", "1.0", "--data", str(shared_data),

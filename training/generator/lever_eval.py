@@ -58,7 +58,7 @@ def main(argv=None) -> int:
                     help="apply the node's foot lock (human_motion.foot_lock.lock_features) to every generated motion")
     ap.add_argument("--reextract", action="store_true",
                     help="also FMD of features extracted again from the generated joints (re-posed on the canonical "
-                         "skeleton; training.generator.reextract_probe says why it differs)")
+                         "skeleton; training.experiments.reextract_probe says why it differs)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)

@@ -1,6 +1,6 @@
 """How much style and content the VAE keeps: the ceiling of any denoiser's SRA / CRA.
 
-    python -m training.generator.vae_ceiling --vae models/generator/vae.pt --split test
+    python -m training.experiments.vae_ceiling --vae models/generator/vae.pt --split test
 
 The evaluation network's style and content accuracy on the split's clips (>= 3 s, first 10 s) and on their
 VAE reconstructions (posterior mean, decoded to the same length), beside the kinematics the generation table
@@ -17,7 +17,7 @@ from pathlib import Path
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="training.generator.vae_ceiling", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="training.experiments.vae_ceiling", description=__doc__.splitlines()[0])
     ap.add_argument("--vae", type=Path, default=Path("models/generator/vae.pt"))
     ap.add_argument("--eval-net", type=Path, default=Path("models/eval/motion_eval_net.pt"))
     ap.add_argument("--split", default="test")
@@ -33,8 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     from human_motion import features as F
     from style_gen_node.pipeline import load_checkpoint, vae_from_checkpoint
 
-    from . import common as C
-    from .scores import kinematic_scores
+    from training.generator import common as C
+    from training.generator.scores import kinematic_scores
 
     torch.set_num_threads(a.threads)
     index = C.load_index(a.data, 0)

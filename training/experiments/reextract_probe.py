@@ -1,6 +1,6 @@
 """Where the generated features and the served joints disagree (the report's "What FMD measures").
 
-    python -m training.generator.reextract_probe --split val --actions 48 --out runs/reextract_probe.json
+    python -m training.experiments.reextract_probe --split val --actions 48 --out runs/reextract_probe.json
 
 The judges read root-relative joints (dims 0:67, ``human_motion.eval_nets``), i.e. the served joints. FMD (judge 1)
 of the node's motions at ``--lam`` (foot lock off, so the denoiser's own output is probed), of the
@@ -44,11 +44,11 @@ def main(argv: list[str] | None = None) -> int:
     from human_motion import features as F
     from style_gen_node.pipeline import PRODUCT_SAMPLER, GeneratorBundle
 
-    from . import common as C
-    from .lever_eval import dataset2_actions
-    from .protocol import generate_set
+    from training.generator import common as C
+    from training.generator.lever_eval import dataset2_actions
+    from training.generator.protocol import generate_set
 
-    ap = argparse.ArgumentParser(prog="training.generator.reextract_probe", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="training.experiments.reextract_probe", description=__doc__.splitlines()[0])
     ap.add_argument("--split", default="val")
     ap.add_argument("--actions", type=int, default=48)
     ap.add_argument("--lam", type=float, default=1.0)
