@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from style_gen_node.live import ClockRate, plan_splice
+from styleg1_bringup.live import ClockRate, plan_splice
 
 
 @pytest.fixture(scope="module")

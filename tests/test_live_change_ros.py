@@ -1,15 +1,17 @@
 """A live style change over DDS (issue 19, item 3): lambda changes twice while the G1 executes one walk.
 
-The main job's graph in lockstep, the bridge paced to half the wall clock (``lockstep_speed:=0.5``: a lockstep
+The main job's graph in lockstep, the bridge paced to a third of the wall clock (``lockstep_speed:=0.33``: a lockstep
 trial otherwise runs ~4x faster than a change can be computed and would be over before the first one lands; at
-the wall clock's own pace a 2-core machine under load needs ~3.5 s per change, and two changes with their 1 s
-previews and leads no longer fit in one 9 s walk). A walk is started at lambda 0.5; at ~1.5 s of robot time it
-is changed to lambda 1 and, once the first splice has been passed, to lambda 0 in another style. The trial must complete without a stop, the tracker must end on the second
-change's reference, the frames before each splice must be the running reference's, and the largest joint-reference
-step around each splice must stay within 1.25x the running reference's own largest frame-to-frame step (measured:
-0.66-1.07x over 18 splice frames of two walks offline, reports/evaluation/live_change.md).
-Bad change requests (no trial, NaN or out-of-range values, an unknown style, a splice the tracker has committed
-to) are refused with a message and the graph keeps serving.
+the wall clock's own pace a 2-core machine under load needed ~3.5 s for a change, and two changes with their 1 s
+previews and leads did not fit in one 9 s walk). A walk is started at lambda 0.5; at ~1.5 s of robot time bad
+changes are refused, then it is changed to lambda 1 and, once the first splice has been passed, to lambda 0 in
+another style. The changes are the trial director's (``/trial/change_style``, ``styleg1_bringup.director``, beside
+the main job). The trial must complete without a stop, the tracker must end on the second change's reference, the
+frames before each splice must be the running reference's, and the largest joint-reference step around each splice
+must stay within 1.25x the running reference's own largest frame-to-frame step (measured: 0.66-1.07x over 18 splice
+frames of two walks offline, reports/evaluation/live_change.md). Bad change requests (no trial, NaN or out-of-range
+values, an unknown style, a splice the tracker has committed to) are refused with a message and the graph keeps
+serving.
 """
 from __future__ import annotations
 
@@ -30,7 +32,7 @@ def job(tmp_path_factory):
     from styleg1_bringup.demo import MainJob
 
     out = tmp_path_factory.mktemp("live")
-    with MainJob(out, node_args={"g1_sim_bridge": ["-p", "lockstep_speed:=0.5"]}) as j:
+    with MainJob(out, node_args={"g1_sim_bridge": ["-p", "lockstep_speed:=0.33"]}) as j:
         j.start()
         yield j
 
@@ -38,7 +40,7 @@ def job(tmp_path_factory):
 def change(job, **kw):
     from style_msgs.srv import ChangeStyle
 
-    return job.client.call(ChangeStyle, "/style_gen/change", ChangeStyle.Request(**kw), timeout=60)
+    return job.client.call(ChangeStyle, "/trial/change_style", ChangeStyle.Request(**kw), timeout=60)
 
 
 def test_a_change_with_no_trial_running_is_refused(job):
@@ -70,14 +72,7 @@ def test_lambda_changed_twice_during_one_walk(job):
 
     at_frame(45)
     first = statuses[-1].reference_id
-    c1 = change(job, style_intensity=1.0)
-    assert c1.success, c1.message
-    print("change 1:", c1.message, f"({c1.change_time_s:.2f} s)")
-    at_frame(c1.splice_frame + 16)
-    c2 = change(job, style_intensity=0.0, style="elderly")
-    assert c2.success, c2.message
-    print("change 2:", c2.message, f"({c2.change_time_s:.2f} s)")
-    # asked while the robot walks the second change's reference (after both changes, which need the robot time)
+    # bad requests while the robot walks: refused for their reason, the trial goes on
     bad = [change(job, style_intensity=math.nan), change(job, style_intensity=99.0), change(job, style_intensity=1.0,
            blend_s=-1.0), change(job, style_intensity=1.0, style="no-such-style")]
     for r, why in zip(bad, ("style_intensity nan", "style_intensity 99", "blend_s -1", "unknown style id")):
@@ -87,11 +82,18 @@ def test_lambda_changed_twice_during_one_walk(job):
     late = job.client.call(UpdateReference, "/tracker/update_reference",
                            UpdateReference.Request(reference=refs[first], splice_frame=2), timeout=30)
     assert not late.success and late.message.startswith("too late"), late.message
+    c1 = change(job, style_intensity=1.0)
+    assert c1.success, c1.message
+    print("change 1:", c1.message, f"({c1.change_time_s:.2f} s)")
+    at_frame(c1.splice_frame + 16)
+    c2 = change(job, style_intensity=0.0, style="elderly")
+    assert c2.success, c2.message
+    print("change 2:", c2.message, f"({c2.change_time_s:.2f} s)")
     th.join(timeout=120)
     o = box["o"]
     assert o.success and o.reason == "completed", (o.reason, o.stages)
-    # lockstep_speed 0.5: the robot's clock ran at most half as fast as the wall clock (unpaced it runs ~4x faster)
-    assert o.timings["track_s"] >= 0.9 * 2.0 * o.tracked_s, (o.timings, o.tracked_s)
+    # lockstep_speed 0.33: the robot's clock ran at most a third as fast as the wall clock (unpaced: ~4x faster)
+    assert o.timings["track_s"] >= 0.9 * 3.0 * o.tracked_s, (o.timings, o.tracked_s)
     assert c1.splice_frame > c1.committed_frame and c2.splice_frame > c2.committed_frame
     assert c2.splice_frame > c1.splice_frame + 15
     tracked = [s.reference_id for s in statuses if s.mode == TrackingStatus.MODE_TRACKING]

@@ -12,7 +12,6 @@
   <exec_depend>retarget_node</exec_depend>
   <exec_depend>tracker_node</exec_depend>
   <exec_depend>g1_sim_bridge</exec_depend>
-  <exec_depend>g1_robot</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <export>

@@ -24,6 +24,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/Perturb.srv"
   "srv/SetPhase.srv"
   "srv/ChangeStyle.srv"
+  "srv/RegenerateMotion.srv"
   "srv/UpdateReference.srv"
   "action/TrackReference.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs

@@ -143,6 +143,11 @@ class MainJob:
             # /tracker/status missing from the bag when the tracker's publisher was matched late)
             raise RuntimeError(f"the recorder did not match the publishers of {TRIAL_TOPICS} within 60 s")
         self.client = GraphClient("styleg1_main_job")
+        from styleg1_bringup.director import TrialDirector
+
+        # the live-change service of the trials this job runs (/trial/change_style), in this process and context
+        self.director = TrialDirector(self.client.ctx)
+        self.director.wait_ready()
         return time.monotonic() - t
 
     def restart(self, name: str) -> None:
@@ -192,6 +197,9 @@ class MainJob:
         return ("node(s) died: " + ", ".join(f"{n} (exit code {c})" for n, c in d.items())) if d else None
 
     def close(self) -> dict:
+        if getattr(self, "director", None) is not None:
+            self.director.close()
+            self.director = None
         if self.client is not None:
             self.client.close()
             self.client = None

@@ -91,7 +91,8 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
 
 SERVICES = {
     "/style_gen/generate": "style_msgs/srv/GenerateMotion",
-    "/style_gen/change": "style_msgs/srv/ChangeStyle",            # a live change of the running motion's style
+    "/style_gen/regenerate": "style_msgs/srv/RegenerateMotion",   # the rest of a served motion at another lambda
+    "/trial/change_style": "style_msgs/srv/ChangeStyle",          # a live change of the running trial's style (director)
     "/retarget/retarget": "style_msgs/srv/RetargetMotion",
     "/tracker/update_reference": "style_msgs/srv/UpdateReference",
     "/g1/reset": "style_msgs/srv/ResetSim",

@@ -7,7 +7,7 @@ clock's pace on a robot, several times faster in a lockstep simulation. So the s
     now (the last status frame, aged by the robot clock's rate) + preview + one control period + lead,
 
 with the lead = rate x (the recent changes' duration x a safety factor), or the caller's own. The tracker
-refuses a splice that arrives too late (it checks against what it has really committed), and the node then tries
+refuses a splice that arrives too late (it checks against what it has really committed), and the director then tries
 once more with twice the lead.
 """
 from __future__ import annotations
