@@ -149,3 +149,42 @@ def test_the_training_env_observes_the_path_from_the_estimate_and_rewards_the_tr
     assert {"anchor_pos", "anchor_heading"} <= set(terms) and terms["anchor_pos"] > 0.9, terms
     drift = np.linalg.norm(env.odometry.xy - env.sim.qpos[:, 0:2], axis=-1)
     assert drift.max() < 0.05, drift  # standing and squatting in place: the estimate stays with the pelvis
+
+
+ANCHOR_WALKS = ("dataset-2_walk_active_006", "dataset-2_walk_active_009", "dataset-2_walk_elderly_002",
+                "dataset-2_walk_elderly_007", "dataset-2_walk_exhausted_001", "dataset-2_walk_exhausted_012")
+
+
+def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroed(shared_data):
+    """The shipped anchor walk expert on six held-out walks (retargeted here; no randomisation, no pushes): it
+    walks where the reference goes, and with its anchor block zeroed (it then believes it is on the path) it
+    drifts off. Measured: median |heading error of the displacement| 3.3 deg with the anchor, 17.1 deg zeroed."""
+    import json
+    from pathlib import Path
+
+    from retarget_node.core import retarget
+    from retarget_node.human_input import load_bvh_rep103
+    from g1_sim_bridge.randomization import RandomizationRanges
+    from g1_sim_bridge.sim import G1Sim, SimConfig
+    from tracker_node.controller import TrackingController
+    from tracker_node.offline import RolloutConfig, run_rollout
+
+    test_split = json.loads(Path("models/eval/split.json").read_text())["splits"]["test"]
+    sim = G1Sim(SimConfig(), RandomizationRanges())
+    ctl = TrackingController.from_checkpoint(Path("models/tracker/anchor_experts/walk/policy.pt"))
+    assert ctl.cfg.anchor, "the shipped anchor expert does not observe its anchor"
+    heading: dict[bool, list[float]] = {True: [], False: []}
+    for key in ANCHOR_WALKS:
+        assert key in test_split
+        bvh = next((shared_data / "bandai_namco_motion" / "dataset").rglob(f"{key}.bvh"))
+        ref = retarget(*load_bvh_rep103(bvh), reference_id=f"ref-{key}").checked()
+        for observe in (True, False):
+            ctl.observe_anchor = observe
+            r = run_rollout(sim, ctl, ref, seed=0, cfg=RolloutConfig(randomize=False, push_velocity=0.0))
+            assert r["success"] or not observe, (key, r["reason"])
+            heading[observe].append(abs(r["path"]["heading_error_deg"]))
+    with_anchor, zeroed = float(np.median(heading[True])), float(np.median(heading[False]))
+    print(f"\nmedian |heading error|: {with_anchor:.1f} deg with the anchor, {zeroed:.1f} deg zeroed "
+          f"({[round(h, 1) for h in heading[True]]} / {[round(h, 1) for h in heading[False]]})")
+    assert with_anchor <= 8.0
+    assert zeroed >= 2.0 * with_anchor + 5.0

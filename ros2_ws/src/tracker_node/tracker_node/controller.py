@@ -85,6 +85,8 @@ class TrackingController:
         # the node as nav_msgs/Odometry
         self.kinematics = FootKinematics()
         self.odometry = LegOdometry(1, control_dt=self.cfg.control_dt)
+        # diagnosis only: False feeds an anchor-observing policy a zero path error (it then believes it is on the path)
+        self.observe_anchor = True
 
     @staticmethod
     def from_checkpoint(path: Path | None) -> "TrackingController":
@@ -214,6 +216,8 @@ class TrackingController:
         if self.policy is not None:
             anchor = self.bank.anchor(np.array([0]), np.array([tr]), self.odometry.xy, self.odometry.yaw) \
                 if self.cfg.anchor else None
+            if anchor is not None and not self.observe_anchor:
+                anchor = np.zeros_like(anchor)
             obs = assemble(self.history, self.bank.preview(np.array([0]), np.array([tr])), self.cfg, anchor)
             action = np.clip(self._act(obs), -10.0, 10.0)
             if not np.isfinite(action).all():
