@@ -153,10 +153,14 @@ EVAL_ROLLOUTS ?= 4
 evaluate: references
 	@$(ENV) && python -m training.evaluate_all --actions $(EVAL_ACTIONS) --rollouts $(EVAL_ROLLOUTS) --out reports/evaluation
 
-# style judged on the robot's motion: the judges on real test clips and on their G1 references mapped back to the
-# skeleton (retarget_node.to_skeleton), the ceiling of every robot-side style figure
+# style judged on the robot's motion (training.style_on_robot): the round trip of real test clips (their G1
+# references and what the deployed tracker executes, mapped back to the judges' skeleton), the part of the executed
+# motion the judges miss, and the stage table (generated -> G1 reference -> executed) on 48 test actions at lambda
+# 0 / 0.5 / 1 (~10 min on 2 cores)
 evaluate-style-on-robot: references
-	@$(ENV) && python -m training.style_on_robot round-trip --split test --out reports/evaluation/style_on_robot.json
+	@$(ENV) && python -m training.style_on_robot round-trip --split test --out reports/evaluation/style_on_robot.json && \
+		python -m training.style_on_robot parts --split test --out reports/evaluation/style_parts.json && \
+		python -m training.style_on_robot stages --actions 48 --out reports/evaluation/style_stages.json
 
 evaluate-generator: setup
 	@$(ENV) && python -m training.generator.evaluate --actions $(EVAL_ACTIONS) --sim-rollouts 0 --out runs/eval_generator
