@@ -83,6 +83,7 @@ class TrialOutcome:
     tracked_s: float = 0.0
     reference: object | None = None  # style_msgs/RobotReference sent to the tracker
     track_window: tuple[float, float] | None = None  # monotonic clock: the tracking stage's start and end
+    chosen_intensity: float = float("nan")  # the lambda generated at (auto_intensity: the one chosen)
 
 
 class MainJob:
@@ -214,7 +215,8 @@ class MainJob:
 
     # ------------------------------------------------------------------ one trial
     def trial(self, content: str, style: str, guidance: float = 0.5, seed: int = 0, steps: int = 0,
-              duration_s: float = 0.0, track_timeout: float = 900.0) -> TrialOutcome:
+              duration_s: float = 0.0, track_timeout: float = 900.0, style_parts: str = "",
+              auto_intensity: bool = False) -> TrialOutcome:
         """generate -> retarget -> track; every failure ends the trial with the stage and the reason."""
         from style_msgs.action import TrackReference
         from style_msgs.srv import GenerateMotion, RetargetMotion
@@ -237,12 +239,14 @@ class MainJob:
                 raise StageAborted(why)
             t = time.monotonic()
             req = GenerateMotion.Request(content=content, style=style, style_intensity=float(guidance), seed=int(seed),
-                                         steps=int(steps), duration_s=float(duration_s))
+                                         steps=int(steps), duration_s=float(duration_s), style_parts=str(style_parts),
+                                         auto_intensity=bool(auto_intensity))
             gen = self.client.call(GenerateMotion, "/style_gen/generate", req, timeout=300, abort=abort,
                                    resend_after=60.0)
             o.timings["generate_s"] = time.monotonic() - t
             if gen.success:
                 motion = gen.motion
+                o.chosen_intensity = float(gen.chosen_intensity)
                 o.stages["generate"] = f"ok: {gen.message}"
             elif content.lower().endswith(".bvh") and gen.message.startswith("generator not trained"):
                 from retarget_node.convert import joints_to_human_motion
@@ -313,6 +317,8 @@ def run(args: argparse.Namespace) -> dict:
     out.mkdir(parents=True, exist_ok=False)
     t_all = time.monotonic()
     summary: dict = {"content": args.content, "style": args.style, "style_intensity": args.guidance, "seed": args.seed,
+                     "style_parts": getattr(args, "style_parts", ""),
+                     "auto_intensity": bool(getattr(args, "auto_intensity", False)),
                      "robot": getattr(args, "robot", "sim"),
                      "clock_mode": "realtime" if args.realtime else "lockstep", "success": False, "reason": ""}
     timings: dict = {}
@@ -323,7 +329,8 @@ def run(args: argparse.Namespace) -> dict:
             try:
                 timings["start_graph_s"] = job.start()
                 o = job.trial(args.content, args.style, args.guidance, args.seed, args.steps, args.duration,
-                              track_timeout=args.track_timeout)
+                              track_timeout=args.track_timeout, style_parts=getattr(args, "style_parts", ""),
+                              auto_intensity=getattr(args, "auto_intensity", False))
                 time.sleep(0.3)  # let the recorder drain what is in flight
             finally:
                 summary["exit_codes"] = job.close()
@@ -332,7 +339,7 @@ def run(args: argparse.Namespace) -> dict:
         print(f"[demo] FAILED: {o.reason}", flush=True)
     timings.update(o.timings)
     summary.update({"stages": o.stages, "success": o.success, "reason": o.reason, "tracking_error": o.tracking_error,
-                    "tracked_s": o.tracked_s})
+                    "tracked_s": o.tracked_s, "chosen_intensity": o.chosen_intensity})
     t = time.monotonic()
     from styleg1_bringup.analysis import bag_report
 
@@ -372,7 +379,8 @@ def run(args: argparse.Namespace) -> dict:
     if tstats.get("trials"):
         summary["tracker_latency"] = tstats["trials"][-1].get("latency")
     write_json(out / "summary.json", summary, reasons={
-        "tracking_error": f"no tracking error: the trial did not track ({summary.get('reason') or 'not started'})"})
+        "tracking_error": f"no tracking error: the trial did not track ({summary.get('reason') or 'not started'})",
+        "chosen_intensity": f"no motion was generated ({summary.get('reason') or 'not started'})"})
     return summary
 
 
@@ -384,6 +392,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="style intensity lambda (GenerateMotion.style_intensity): 0 the content as it is, 1 the "
                          "exemplar's style; up to the node's max_intensity, 5 (the sampler's guidance weight is 2 "
                          "lambda)")
+    ap.add_argument("--style-parts", choices=("", "upper", "lower"), default="",
+                    help="style only the upper body (legs, root and path stay the content's) or only the legs")
+    ap.add_argument("--auto-intensity", action="store_true",
+                    help="the largest lambda up to --intensity whose G1 reference passes the feasibility filter and "
+                         "whose predicted tracking success is >= 0.95 (GenerateMotion.auto_intensity)")
     ap.add_argument("--list", action="store_true", help="print the library's content and style ids and exit")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=0, help="DDIM schedule length (0: the node's default, 10)")
