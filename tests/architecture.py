@@ -43,7 +43,12 @@ INDEPENDENT = {("g1_robot", "human_motion"), ("human_motion", "g1_robot")}
 FORBIDDEN = {("g1_sim_bridge", "g1_hw_bridge"): "the simulated robot imports the hardware bridge",
              ("g1_hw_bridge", "g1_sim_bridge"): "the hardware bridge imports the simulator",
              ("g1_sim_bridge", "tracker_node"): "a bridge imports the tracker",
-             ("g1_hw_bridge", "tracker_node"): "a bridge imports the tracker"}
+             ("g1_hw_bridge", "tracker_node"): "a bridge imports the tracker",
+             # generation knows nothing of control: the trial director (styleg1_bringup) joins them
+             ("style_gen_node", "tracker_node"): "the generator imports the tracker",
+             ("style_gen_node", "g1_sim_bridge"): "the generator imports a bridge",
+             ("style_gen_node", "g1_hw_bridge"): "the generator imports a bridge",
+             ("style_gen_node", "retarget_node"): "the generator imports the retargeter"}
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,13 @@ def _copy_sources(dst: Path) -> None:
      "a bridge imports the tracker"),
     ("ros2_ws/src/g1_hw_bridge/g1_hw_bridge/safety.py", "from tracker_node.policy import load_policy",
      "a bridge imports the tracker"),
+    # a generator that runs the tracker, a bridge or the retargeter (auto intensity is the trial director's)
+    ("ros2_ws/src/style_gen_node/style_gen_node/service.py", "def f():\n    from tracker_node.offline import run_rollout",
+     "the generator imports the tracker"),
+    ("ros2_ws/src/style_gen_node/style_gen_node/pipeline.py", "from g1_sim_bridge.sim import G1Sim",
+     "the generator imports a bridge"),
+    ("ros2_ws/src/style_gen_node/style_gen_node/node.py", "from retarget_node.core import retarget",
+     "the generator imports the retargeter"),
     # the low-level codec that reaches for rclpy
     ("ros2_ws/src/unitree_lowlevel/unitree_lowlevel/cdr.py", "import rclpy", "unitree_lowlevel.cdr imports rclpy"),
 ])

@@ -78,13 +78,18 @@ def test_node_generates_refuses_bad_input_and_queues_concurrent_requests(tiny_di
             for kw, text in ((dict(content="nope", style="proud"), "unknown content id"),
                              (dict(content="walk", style="proud", style_intensity=float("nan")), "style_intensity is nan"),
                              (dict(content="walk", style="/etc/passwd"), "outside the allowed roots"),
-                             (dict(content="walk", style="proud", steps=5000), "steps 5000 out of range")):
+                             (dict(content="walk", style="proud", steps=5000), "steps 5000 out of range"),
+                             # auto intensity needs the retargeter and the tracker: the trial director's service
+                             (dict(content="walk", style="proud", auto_intensity=True), "/trial/generate")):
                 r = c.call(**kw)
                 assert not r.success and text in r.message, r.message
             assert g.nodes["style_gen_node"].alive
 
             # still serving: the next good request, with the content's own length (6 s)
             r = c.call(content="walk", style="proud", style_intensity=1.0, seed=2, steps=5)
+            assert r.success and r.motion.num_frames == 120, r.message
+            # a candidate is answered and not published (the director's auto-intensity search)
+            r = c.call(content="walk", style="proud", style_intensity=1.0, seed=3, steps=5, candidate=True)
             assert r.success and r.motion.num_frames == 120, r.message
 
             # concurrent requests are queued, not dropped
@@ -97,5 +102,7 @@ def test_node_generates_refuses_bad_input_and_queues_concurrent_requests(tiny_di
                 assert res.success, res.message
                 assert res.motion.num_frames == 20 + 10 * i and res.motion.seed == 10 + i
             assert c.wait_until(lambda: len(c.motions) >= 10, 10), len(c.motions)
+            time.sleep(0.5)
+            assert len(c.motions) == 10, f"{len(c.motions)} motions published for 10 requests and a candidate"
         finally:
             c.close()

@@ -5,7 +5,7 @@ added latency (issue 19).
 
 Actions: dataset-2 test walking content clips x an exemplar of another style x seed (``protocol.select_actions``),
 the first ``--seconds`` of each. Each is generated as the node serves it (``PRODUCT_SAMPLER``) at lambda 0.5, at 0.75,
-and with auto lambda up to 1 (``style_gen_node.intensity``, bound 95 %, 4 predictor rollouts on seeds of its own);
+and with auto lambda up to 1 (``tracker_node.executability``, bound 95 %, 4 predictor rollouts on seeds of its own);
 each reference is then tracked ``--rollouts`` times on the evaluation's seeds (``training.tracker.evaluate``, 1 kHz
 PD, the bridge's randomisation, pushes). A reference the retargeter refuses counts as that many failures. SRA by the
 evaluation network on the generated features. Calibration: the predictor's 4-rollout estimate of every reference
@@ -28,9 +28,10 @@ from styleg1_common.paths import DEPLOYED_TRACKER_POLICY
 def main(argv=None) -> int:
     import torch
 
+    from g1_sim_bridge.sim import G1Sim
     from human_motion import eval_nets as E
     from retarget_node.core import retarget_generated_why
-    from style_gen_node.intensity import ExecutabilityPredictor, IntensityConfig, choose_intensity
+    from tracker_node.executability import ExecutabilityPredictor, IntensityConfig, choose_intensity
     from style_gen_node.pipeline import PRODUCT_SAMPLER, GeneratorBundle
     from training.tracker.evaluate import evaluate
 
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
     actions = [x for x in pool if x.content_label in WALKING][:a.actions]
     frames = int(round(a.seconds * 20))
     bundle = GeneratorBundle.load()
-    predictor = ExecutabilityPredictor(a.policy if a.policy.is_file() else None)
+    predictor = ExecutabilityPredictor(G1Sim(), a.policy if a.policy.is_file() else None)
     net, ck = E.load_eval_net(a.eval_net)
 
     def generate(x, lam):

@@ -9,9 +9,6 @@
   <exec_depend>styleg1_ros</exec_depend>
   <exec_depend>styleg1_common</exec_depend>
   <exec_depend>human_motion</exec_depend>
-  <exec_depend>retarget_node</exec_depend>
-  <exec_depend>tracker_node</exec_depend>
-  <exec_depend>g1_sim_bridge</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>style_msgs</exec_depend>
   <export>

@@ -11,6 +11,7 @@
   <exec_depend>retarget_node</exec_depend>
   <exec_depend>style_gen_node</exec_depend>
   <exec_depend>tracker_node</exec_depend>
+  <exec_depend>g1_sim_bridge</exec_depend>
   <exec_depend>human_motion</exec_depend>
   <exec_depend>g1_robot</exec_depend>
   <exec_depend>rclpy</exec_depend>

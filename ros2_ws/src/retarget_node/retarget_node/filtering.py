@@ -55,8 +55,3 @@ def clean_mask(mask: np.ndarray, max_gap: int = 2, min_len: int = 3) -> np.ndarr
         if b - a + 1 < min_len:
             m[a:b + 1] = False
     return m
-
-
-def smoothstep(u: np.ndarray) -> np.ndarray:
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)

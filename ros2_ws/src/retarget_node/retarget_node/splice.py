@@ -25,7 +25,7 @@ import pinocchio as pin
 from g1_robot.reference import G1Reference
 from styleg1_common.geometry import quat_mul, rot_z, wxyz_to_xyzw, xyzw_to_wxyz, yaw_from_xyzw
 
-from .filtering import smoothstep
+from styleg1_common.geometry import smoothstep
 from .robot_model import G1Kinematics, g1_kinematics
 
 

@@ -8,10 +8,10 @@ import numpy as np
 import pinocchio as pin
 
 from g1_robot import JOINT_NAMES, ROOT_BODY
-from styleg1_common.geometry import rot_y, rot_z
+from styleg1_common.geometry import rot_y, rot_z, smoothstep
 from human_motion.skeleton import JOINT_INDEX as H, bone_lengths
 
-from .filtering import savgol, segments, smoothstep
+from .filtering import savgol, segments
 from .robot_model import HIP_FRAME, SIDES, G1Kinematics
 from .config import STANCE_CLEARANCE
 

@@ -19,6 +19,7 @@ plans, retargets and hands to the tracker. The node only generates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -106,17 +107,24 @@ class StyleGenNode(Node):
             log.info(f"generator loaded: {self.core.bundle.info}; allowed roots {[str(r) for r in self.core.roots]}")
 
     def on_generate(self, req: GenerateMotion.Request, res: GenerateMotion.Response) -> GenerateMotion.Response:
-        r = self.core.handle(Request(req.content, req.style, float(req.style_intensity), int(req.seed),
-                                     int(req.steps), float(req.duration_s), str(req.style_parts),
-                                     bool(req.auto_intensity), float(req.min_success)))
         self.served += 1
+        if req.auto_intensity or req.min_success:
+            # choosing lambda by what the robot can execute needs the retargeter and the tracker: the trial director's
+            res.success, res.chosen_intensity, res.predicted_success = False, math.nan, math.nan
+            res.message = ("auto_intensity is answered by the trial director (/trial/generate, styleg1_bringup."
+                           "director): the generator only generates; call /style_gen/generate without it")
+            self.get_logger().error(f"request {self.served} refused: {res.message}")
+            return res
+        r = self.core.handle(Request(req.content, req.style, float(req.style_intensity), int(req.seed),
+                                     int(req.steps), float(req.duration_s), str(req.style_parts)))
         res.success, res.message, res.generation_time_s = r.success, r.message, float(r.generation_time_s)
-        res.chosen_intensity, res.predicted_success = float(r.style_intensity), float(r.predicted_success)
-        res.intensity_trials = list(r.intensity_trials)
+        res.chosen_intensity, res.predicted_success = float(r.style_intensity), math.nan
         if r.success:
             res.motion = to_msg(r, self.get_clock().now().to_msg())
-            self.pub.publish(res.motion)
-            self.get_logger().info(f"request {self.served}: {r.message} in {r.generation_time_s:.3f} s")
+            if not req.candidate:
+                self.pub.publish(res.motion)
+            self.get_logger().info(f"request {self.served}: {r.message} in {r.generation_time_s:.3f} s"
+                                   + (" (a candidate: not published)" if req.candidate else ""))
         else:
             self.get_logger().error(f"request {self.served} refused: {r.message}")
         return res

@@ -26,7 +26,8 @@ from human_motion import bvh as B
 from human_motion import features as F
 from human_motion.dataset import FPS
 from human_motion.parts import PARTS, compose
-from styleg1_common.paths import data_root, deployed_tracker_policy, repo_root
+from styleg1_common.geometry import smoothstep
+from styleg1_common.paths import data_root, repo_root
 
 from .blend import blend_embeddings, is_blend, parse_blend
 from .pipeline import PRODUCT_SAMPLER, TRAIN_COMMANDS, GeneratorBundle, NotTrained, Sampler
@@ -44,9 +45,6 @@ class ServiceConfig:
     # how lambda becomes a sampling run (pipeline.Sampler: start from the content at 0.75, weight 2 lambda, a
     # 10-step schedule); a request's steps = 0 takes the sampler's
     sampler: Sampler = PRODUCT_SAMPLER
-    # auto lambda (intensity.py): the tracking policy whose success is predicted, and its rollouts per candidate
-    tracker_policy: Path | None = field(default_factory=deployed_tracker_policy)
-    predictor_rollouts: int = 4
     min_content_s: float = 1.0
     min_style_s: float = 1.0
     max_bvh_bytes: int = B.DEFAULT_MAX_BYTES
@@ -61,8 +59,6 @@ class Request:
     steps: int = 0
     duration_s: float = 0.0
     style_parts: str = ""  # "" whole body, "upper" or "lower" (human_motion.parts)
-    auto_intensity: bool = False  # the largest lambda <= style_intensity whose motion stays executable (intensity.py)
-    min_success: float = 0.0     # auto: predicted tracking success bound (0 = default 0.95)
 
 
 @dataclass
@@ -112,8 +108,6 @@ class Result:
     style: str = ""
     style_intensity: float = float("nan")
     seed: int = -1
-    predicted_success: float = float("nan")     # auto lambda: of the chosen motion
-    intensity_trials: list[str] = field(default_factory=list)  # auto lambda: every candidate and its verdict
     motion_id: str = ""          # the id a live change names the motion by (ChangeRequest.motion_id)
 
     @property
@@ -143,8 +137,6 @@ class _Motion:
 
 def crossfade(old: np.ndarray, new: np.ndarray, at: int, frames: int) -> np.ndarray:
     """``old`` before ``at``, a smoothstep cross-fade over ``frames``, then ``new`` (same shapes)."""
-    from retarget_node.filtering import smoothstep
-
     w = np.ones(len(new))
     w[:at] = 0.0
     if frames > 0:
@@ -251,11 +243,6 @@ class GeneratorService:
         dur = float(req.duration_s)
         if not math.isfinite(dur) or dur < 0.0:
             raise RequestError(f"duration_s {dur} must be finite and >= 0 (0 = the content's length)")
-        ms = float(req.min_success)
-        if req.auto_intensity and not (math.isfinite(ms) and 0.0 <= ms <= 1.0):
-            raise RequestError(f"min_success {ms} must be in [0, 1] (0 = the default 0.95)")
-        if not req.auto_intensity and ms != 0.0:
-            raise RequestError("min_success is the auto_intensity bound: set auto_intensity, or leave it 0")
         return g, seed, steps, dur
 
     def _path(self, spec: str, role: str) -> Path:
@@ -387,12 +374,7 @@ class GeneratorService:
             z = b.stylize_latent(x, emb[None], lam, seed, sampler, steps, content_latent=latent)
             return (*self._finish_motion(z, x, req.style_parts), z)
 
-        predicted, trials = float("nan"), []
-        if req.auto_intensity:
-            g, predicted, trials, (feats, joints, z) = self._auto(gen, g, req, content.label)
-            notes.append(f"auto lambda: {g:g} chosen (predicted success {100 * predicted:.0f} %)")
-        else:
-            feats, joints, z = gen(g)
+        feats, joints, z = gen(g)
         if req.style_parts:
             notes.append(f"style on the {req.style_parts} body only")
         kind = b.info.get("kind")
@@ -410,7 +392,7 @@ class GeneratorService:
         motion_id = self._remember(Generation("", content.label, x, latent, style.label, emb, g, seed, steps,
                                               req.style_parts, z, feats, joints))
         return Result(True, msg, B.generator_to_rep103(joints).astype(np.float32), feats.astype(np.float32), FPS,
-                      time.perf_counter() - t0, content.label, style.label, g, seed, predicted, trials, motion_id)
+                      time.perf_counter() - t0, content.label, style.label, g, seed, motion_id=motion_id)
 
     def _finish_motion(self, z: torch.Tensor, x: torch.Tensor, style_parts: str) -> tuple[np.ndarray, np.ndarray]:
         """A sampled latent -> (raw features (T, 263), joints (T, 22, 3), generator frame), part-wise style applied."""
@@ -501,26 +483,3 @@ class GeneratorService:
         except Exception as e:  # noqa: BLE001 - the service must keep serving
             return Result(False, f"internal error: {type(e).__name__}: {e} ({traceback.format_exc(limit=2)})",
                           generation_time_s=time.perf_counter() - t0)
-
-    def _auto(self, gen, lam_max: float, req: Request, name: str):
-        """(chosen lambda, its predicted success, the candidates' verdicts, its (features, joints))."""
-        from retarget_node.core import retarget_generated_why
-
-        from .intensity import ExecutabilityPredictor, IntensityConfig, choose_intensity
-
-        if getattr(self, "_predictor", None) is None:
-            policy = self.config.tracker_policy
-            self._predictor = ExecutabilityPredictor(policy if policy and Path(policy).is_file() else None,
-                                                     self.config.predictor_rollouts)
-        made: dict[float, tuple] = {}
-
-        def make_reference(lam: float):
-            made[lam] = gen(lam)  # (features, joints, latent)
-            return retarget_generated_why(made[lam][1], f"auto-{name}-{lam:g}", FPS)
-
-        cfg = IntensityConfig(min_success=float(req.min_success) or 0.95, rollouts=self.config.predictor_rollouts)
-        choice = choose_intensity(make_reference, self._predictor, lam_max, cfg)
-        if choice.lam is None:
-            raise RequestError("auto lambda: no intensity up to " + f"{lam_max:g} is executable: "
-                               + "; ".join(choice.report()))
-        return choice.lam, choice.predicted, choice.report(), made[choice.lam]

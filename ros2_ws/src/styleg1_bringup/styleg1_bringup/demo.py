@@ -2,6 +2,7 @@
 
     python -m styleg1_bringup.demo [--content walk|CLIP|file.bvh] [--style proud|file.bvh] [--intensity 0.5]
                                    [--seed 0] [--duration 0] [--realtime] [--robot sim|unitree-sim] [--no-video]
+                                   [--style-parts upper|lower] [--auto-intensity] [--change-at T:LAMBDA[:STYLE]]
                                    [--out runs/demo-...]
 
 Five nodes run as separate processes over DDS (loopback): style_gen_node, retarget_node, tracker_node,
@@ -10,7 +11,8 @@ the bridge's place: g1_hw_bridge in front of g1_sim_bridge.unitree_sim, a simula
 lowstate (six processes). The run folder gets the bag, a plot, an MP4 of
 the G1 and summary.json (success, tracking error, FSF / A_pos / J_pos of the reference and of the executed
 motion, the time of every stage). Content and style are library ids of the shipped generator (``walk``,
-``proud``; no data set needed), clip names of the data set, or BVH paths. A stage that cannot do its part
+``proud``; no data set needed), clip names of the data set, or BVH paths (from any folder: the generator is told
+to allow the folders of the files named). A stage that cannot do its part
 says so: without a trained generator a BVH content is sent to the robot unstylized, and every stage that
 fails (a node died, a request was refused) ends the trial as failed with the reason.
 
@@ -21,9 +23,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,6 +88,7 @@ class TrialOutcome:
     reference: object | None = None  # style_msgs/RobotReference sent to the tracker
     track_window: tuple[float, float] | None = None  # monotonic clock: the tracking stage's start and end
     chosen_intensity: float = float("nan")  # the lambda generated at (auto_intensity: the one chosen)
+    changes: list = field(default_factory=list)  # --change-at: each live change asked and its answer
 
 
 class MainJob:
@@ -146,7 +151,7 @@ class MainJob:
         self.client = GraphClient("styleg1_main_job")
         from styleg1_bringup.director import TrialDirector
 
-        # the live-change service of the trials this job runs (/trial/change_style), in this process and context
+        # the trials' live changes (/trial/change_style) and auto intensity (/trial/generate), in this process and context
         self.director = TrialDirector(self.client.ctx)
         self.director.wait_ready()
         return time.monotonic() - t
@@ -216,7 +221,7 @@ class MainJob:
     # ------------------------------------------------------------------ one trial
     def trial(self, content: str, style: str, guidance: float = 0.5, seed: int = 0, steps: int = 0,
               duration_s: float = 0.0, track_timeout: float = 900.0, style_parts: str = "",
-              auto_intensity: bool = False) -> TrialOutcome:
+              auto_intensity: bool = False, changes: list[tuple[float, float, str]] | None = None) -> TrialOutcome:
         """generate -> retarget -> track; every failure ends the trial with the stage and the reason."""
         from style_msgs.action import TrackReference
         from style_msgs.srv import GenerateMotion, RetargetMotion
@@ -241,8 +246,10 @@ class MainJob:
             req = GenerateMotion.Request(content=content, style=style, style_intensity=float(guidance), seed=int(seed),
                                          steps=int(steps), duration_s=float(duration_s), style_parts=str(style_parts),
                                          auto_intensity=bool(auto_intensity))
-            gen = self.client.call(GenerateMotion, "/style_gen/generate", req, timeout=300, abort=abort,
-                                   resend_after=60.0)
+            # auto intensity is the trial director's (it retargets and predicts the tracking of each candidate)
+            gen = self.client.call(GenerateMotion, "/trial/generate" if auto_intensity else "/style_gen/generate",
+                                   req, timeout=600 if auto_intensity else 300, abort=abort,
+                                   resend_after=None if auto_intensity else 60.0)
             o.timings["generate_s"] = time.monotonic() - t
             if gen.success:
                 motion = gen.motion
@@ -277,9 +284,13 @@ class MainJob:
             print(f"[demo] retarget: {o.stages['retarget']}", flush=True)
             stage = self.stage = "track"
             t = time.monotonic()
-            res = self.client.run_action(TrackReference, "/tracker/track",
-                                         TrackReference.Goal(reference=ref, start_frame=0, reset_to_start=True),
-                                         timeout=track_timeout, abort=abort)
+            live = self._live_changes(changes or [], float(ref.fps), o)
+            try:
+                res = self.client.run_action(TrackReference, "/tracker/track",
+                                             TrackReference.Goal(reference=ref, start_frame=0, reset_to_start=True),
+                                             timeout=track_timeout, abort=abort)
+            finally:
+                live.set()
             o.track_window = (t, time.monotonic())
             o.timings["track_s"] = o.track_window[1] - t
             tracker_log = "\n".join(self.graph.nodes["tracker_node"].lines)
@@ -300,6 +311,40 @@ class MainJob:
         if not rec.alive:
             o.success, o.reason = False, f"trial_recorder died (exit code {rec.returncode}): the recording is incomplete"
         return o
+
+
+    def _live_changes(self, changes: list[tuple[float, float, str]], fps: float, o: TrialOutcome) -> threading.Event:
+        """``--change-at T:lambda[:style]``: each change asked of the trial director when the running reference
+        reaches T s (robot clock); a thread of its own while the tracking stage waits. Set the event to stop it."""
+        from style_msgs.msg import TrackingStatus
+        from style_msgs.srv import ChangeStyle
+
+        done = threading.Event()
+        if not changes:
+            return done
+
+        def worker() -> None:
+            for at_s, lam, style in sorted(changes):
+                while not done.is_set():
+                    with self.director.lock:
+                        st = self.director.status
+                    if st is not None and st[1].mode == TrackingStatus.MODE_TRACKING and st[1].frame >= at_s * fps:
+                        break
+                    done.wait(0.02)
+                if done.is_set():
+                    o.changes.append({"at_s": at_s, "style_intensity": lam, "style": style, "success": False,
+                                      "message": "the trial ended before this change was due"})
+                    continue
+                r = self.director.on_change(ChangeStyle.Request(style_intensity=float(lam), style=style),
+                                            ChangeStyle.Response())
+                o.changes.append({"at_s": at_s, "style_intensity": lam, "style": style, "success": bool(r.success),
+                                  "message": r.message, "splice_time_s": float(r.splice_time_s) if r.success else None,
+                                  "change_time_s": float(r.change_time_s)})
+                print(f"[demo] change at {at_s:g} s to lambda {lam:g}{' ' + style if style else ''}: "
+                      f"{'ok' if r.success else 'refused'}: {r.message}", flush=True)
+
+        threading.Thread(target=worker, daemon=True, name="live_changes").start()
+        return done
 
 
 class Stopped(Exception):
@@ -330,7 +375,8 @@ def run(args: argparse.Namespace) -> dict:
                 timings["start_graph_s"] = job.start()
                 o = job.trial(args.content, args.style, args.guidance, args.seed, args.steps, args.duration,
                               track_timeout=args.track_timeout, style_parts=getattr(args, "style_parts", ""),
-                              auto_intensity=getattr(args, "auto_intensity", False))
+                              auto_intensity=getattr(args, "auto_intensity", False),
+                              changes=getattr(args, "change_at", None))
                 time.sleep(0.3)  # let the recorder drain what is in flight
             finally:
                 summary["exit_codes"] = job.close()
@@ -340,6 +386,8 @@ def run(args: argparse.Namespace) -> dict:
     timings.update(o.timings)
     summary.update({"stages": o.stages, "success": o.success, "reason": o.reason, "tracking_error": o.tracking_error,
                     "tracked_s": o.tracked_s, "chosen_intensity": o.chosen_intensity})
+    if getattr(args, "change_at", None):
+        summary["changes"] = o.changes
     t = time.monotonic()
     from styleg1_bringup.analysis import bag_report
 
@@ -396,7 +444,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="style only the upper body (legs, root and path stay the content's) or only the legs")
     ap.add_argument("--auto-intensity", action="store_true",
                     help="the largest lambda up to --intensity whose G1 reference passes the feasibility filter and "
-                         "whose predicted tracking success is >= 0.95 (GenerateMotion.auto_intensity)")
+                         "whose predicted tracking success is >= 0.95 (the trial director's /trial/generate)")
+    ap.add_argument("--change-at", type=_change_at, action="append", default=[], metavar="T:LAMBDA[:STYLE]",
+                    help="while the robot executes the motion, change lambda (and optionally the style) when the "
+                         "reference reaches T s, through the trial director's /trial/change_style; repeatable "
+                         "(e.g. --change-at 3:1 --change-at 6:0:elderly)")
     ap.add_argument("--list", action="store_true", help="print the library's content and style ids and exit")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=0, help="DDIM schedule length (0: the node's default, 10)")
@@ -435,13 +487,46 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         elif ids[kind] and value not in ids[kind]:
             ap.error(f"{opt} {value!r}: not a library id, a data-set clip or a BVH file; library {kind}: "
                      f"{', '.join(ids[kind])} (--list)")
+    for at_s, lam, style in args.change_at:
+        if not 0.0 <= lam <= limits.max_intensity:
+            ap.error(f"--change-at {at_s:g}:{lam:g}: lambda must lie in [0, {limits.max_intensity:g}]")
+        if style and not any(c in style for c in "+*") and ids["styles"] and style not in ids["styles"] \
+                and Path(resolve_motion(style)).suffix.lower() != ".bvh":
+            ap.error(f"--change-at {at_s:g}:{lam:g}:{style}: not a library style or a BVH file (--list)")
     args.out = args.out or Path("runs") / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
+    args.node_args = {}
     if args.params_file is not None:
         if not args.params_file.is_file():
             ap.error(f"--params-file {args.params_file}: no such file")
         file_args = ["--ros-args", "--params-file", str(args.params_file.resolve())]
         args.node_args = {n: list(file_args) for n in nodes_for(args.robot)[1:]}
+    if args.change_at and not args.realtime:
+        if args.robot != "sim":
+            ap.error("--change-at with --robot unitree-sim needs --realtime (its simulated G1 has no paced lockstep)")
+        # a live change is planned against the robot's clock: lockstep no faster than the wall clock, as a robot runs
+        args.node_args["g1_sim_bridge"] = args.node_args.get("g1_sim_bridge", []) + ros_params(lockstep_speed=1.0)
+    # a BVH named on the command line may come from any folder: the generator is told to allow the folders named
+    bvh_dirs = sorted({str(Path(resolve_motion(v)).resolve().parent)
+                       for v in (args.content, args.style, *(c[2] for c in args.change_at))
+                       if v and Path(resolve_motion(v)).suffix.lower() == ".bvh"})
+    if bvh_dirs:
+        from styleg1_common.paths import repo_root
+
+        roots = [str(data_root()), str(repo_root()), *bvh_dirs]
+        args.node_args["style_gen_node"] = args.node_args.get("style_gen_node", []) + ros_params(allowed_root=roots)
     return args
+
+
+def _change_at(text: str) -> tuple[float, float, str]:
+    """``T:LAMBDA[:STYLE]`` -> (T s, lambda, style or "")."""
+    parts = text.split(":", 2)
+    try:
+        at_s, lam = float(parts[0]), float(parts[1])
+    except (IndexError, ValueError):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected T:LAMBDA[:STYLE], e.g. 3:1 or 6:0:elderly") from None
+    if not (math.isfinite(at_s) and at_s > 0.0 and math.isfinite(lam)):
+        raise argparse.ArgumentTypeError(f"{text!r}: T must be > 0 s and lambda a finite number")
+    return at_s, lam, parts[2] if len(parts) > 2 else ""
 
 
 def window_percentiles(samples: list, window: tuple[float, float]) -> dict:

@@ -1,5 +1,13 @@
-"""The trial director's live change: ``/trial/change_style`` (style_msgs/srv/ChangeStyle) changes lambda (and
-optionally the style) of the motion the robot is executing, without a stop.
+"""The trial director: what needs more than one node. ``/trial/change_style`` (style_msgs/srv/ChangeStyle) changes
+lambda (and optionally the style) of the motion the robot is executing, without a stop; ``/trial/generate``
+(style_msgs/srv/GenerateMotion) is the generator's service plus auto intensity: the strongest lambda up to the one
+asked whose G1 reference the robot can execute.
+
+Auto intensity: for lambda = 1, 0.75, 0.5, 0.25, 0 of the maximum (``tracker_node.executability.choose_intensity``)
+the director asks ``/style_gen/generate`` for a candidate (not published), ``/retarget/retarget`` for its G1
+reference (not published), and predicts the tracker's success on it by seeded rollouts of the shipped policy in the
+simulator core (``ExecutabilityPredictor``, in the director's process); the first that is feasible and predicted at
+least ``min_success`` (0.95) is generated once more, published, and returned with every candidate's verdict.
 
 It lives above the nodes, beside the main job that drives generate -> retarget -> track (``demo.MainJob``, which
 starts it with the graph): it reads the running reference from ``/tracker/status``, plans the splice past the
@@ -24,22 +32,24 @@ from .live import ClockRate, plan_splice
 RETRIES = 2           # a splice the tracker finds too late is planned once more (see _change)
 GEN_FPS = 20.0        # the generator's frame rate (human_motion.dataset.FPS)
 SERVICE = "/trial/change_style"
+GENERATE = "/trial/generate"
+GENERATE_TIMEOUT_S = 300.0  # one generation on a loaded machine (the main job's own bound for /style_gen/generate)
 
 
 class TrialDirector:
-    """The ``/trial/change_style`` service on a node of its own (see the module docstring)."""
+    """The ``/trial/change_style`` and ``/trial/generate`` services on a node of its own (see the module docstring)."""
 
-    def __init__(self, context, change_timeout: float = 30.0) -> None:
+    def __init__(self, context, change_timeout: float = 30.0, tracker_policy=None, predictor_rollouts: int = 4) -> None:
         import rclpy
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
         from rclpy.executors import MultiThreadedExecutor
         from style_msgs.msg import HumanMotion, TrackingStatus
-        from style_msgs.srv import ChangeStyle, RegenerateMotion, RetargetMotion, UpdateReference
+        from style_msgs.srv import ChangeStyle, GenerateMotion, RegenerateMotion, RetargetMotion, UpdateReference
 
         from retarget_node.config import REFERENCE_FPS
         from styleg1_ros.interfaces import SERVICES, TOPICS
 
-        assert SERVICE in SERVICES
+        assert SERVICE in SERVICES and GENERATE in SERVICES
         self.ref_fps = REFERENCE_FPS
         self.timeout = change_timeout
         self.node = rclpy.create_node("trial_director", context=context)
@@ -58,10 +68,16 @@ class TrialDirector:
                                       TOPICS["/tracker/status"].qos(), callback_group=MutuallyExclusiveCallbackGroup())
         self.node.create_subscription(HumanMotion, "/style_gen/motion", self.on_motion,
                                       TOPICS["/style_gen/motion"].qos(), callback_group=MutuallyExclusiveCallbackGroup())
+        self.generate = self.node.create_client(GenerateMotion, "/style_gen/generate", callback_group=cb)
         self.regenerate = self.node.create_client(RegenerateMotion, "/style_gen/regenerate", callback_group=cb)
         self.retarget = self.node.create_client(RetargetMotion, "/retarget/retarget", callback_group=cb)
         self.update = self.node.create_client(UpdateReference, "/tracker/update_reference", callback_group=cb)
         self.node.create_service(ChangeStyle, SERVICE, self.on_change, callback_group=cb)
+        self.node.create_service(GenerateMotion, GENERATE, self.on_generate, callback_group=cb)
+        self._gen_type = GenerateMotion
+        self.tracker_policy, self.predictor_rollouts = tracker_policy, int(predictor_rollouts)
+        self._predictor = None
+        self.auto_busy = threading.Lock()  # one auto-intensity search at a time (one simulator)
         self._types = (RegenerateMotion, RetargetMotion, UpdateReference, TrackingStatus)
         self.ex = MultiThreadedExecutor(num_threads=3, context=context)
         self.ex.add_node(self.node)
@@ -71,7 +87,7 @@ class TrialDirector:
     def wait_ready(self, timeout: float = 30.0) -> None:
         """Until the three services a change calls are matched (so the first change does not wait for discovery:
         measured 3 s of a first change spent on it)."""
-        for client, name in ((self.regenerate, "/style_gen/regenerate"), (self.retarget, "/retarget/retarget"),
+        for client, name in ((self.generate, "/style_gen/generate"), (self.regenerate, "/style_gen/regenerate"), (self.retarget, "/retarget/retarget"),
                              (self.update, "/tracker/update_reference")):
             if not client.wait_for_service(timeout_sec=timeout):
                 raise RuntimeError(f"the trial director found no {name} within {timeout:g} s")
@@ -95,15 +111,99 @@ class TrialDirector:
             while len(self.frames) > 64:
                 self.frames.pop(next(iter(self.frames)))
 
-    def _call(self, client, request, what: str):
+    def _call(self, client, request, what: str, timeout: float | None = None):
+        timeout = self.timeout if timeout is None else timeout
         if not client.wait_for_service(timeout_sec=self.timeout):
             raise RuntimeError(f"{what} is not available")
         done = threading.Event()
         fut = client.call_async(request)
         fut.add_done_callback(lambda _: done.set())
-        if not done.wait(self.timeout):
-            raise RuntimeError(f"{what} did not answer within {self.timeout:g} s")
+        if not done.wait(timeout):
+            raise RuntimeError(f"{what} did not answer within {timeout:g} s")
         return fut.result()
+
+    # ------------------------------------------------------------------ /trial/generate
+    def on_generate(self, req, res):
+        t0 = time.monotonic()
+        try:
+            self._generate(req, res)
+        except (ValueError, RuntimeError) as e:
+            res.success, res.message = False, str(e)
+        except Exception as e:  # noqa: BLE001 - the director keeps serving
+            res.success, res.message = False, f"internal error: {type(e).__name__}: {e}"
+        if not res.success:
+            res.chosen_intensity = res.predicted_success = math.nan
+        res.generation_time_s = float(time.monotonic() - t0)
+        if res.success:
+            self.node.get_logger().info(f"generate: {res.message} ({res.generation_time_s:.2f} s)")
+        else:
+            self.node.get_logger().error(f"generate refused: {res.message} ({res.generation_time_s:.2f} s)")
+        return res
+
+    def predictor(self):
+        """The tracker's success on a reference, predicted by rollouts (loaded at the first auto request)."""
+        if self._predictor is None:
+            from pathlib import Path
+
+            from g1_sim_bridge.sim import G1Sim
+            from styleg1_common.paths import deployed_tracker_policy
+            from tracker_node.executability import ExecutabilityPredictor
+
+            policy = Path(self.tracker_policy) if self.tracker_policy else deployed_tracker_policy()
+            self._predictor = ExecutabilityPredictor(G1Sim(), policy if policy.is_file() else None,
+                                                     self.predictor_rollouts)
+        return self._predictor
+
+    def _ask(self, req, lam: float, candidate: bool):
+        r = self._gen_type.Request(content=req.content, style=req.style, style_intensity=float(lam), seed=int(req.seed),
+                                   steps=int(req.steps), duration_s=float(req.duration_s),
+                                   style_parts=str(req.style_parts), candidate=bool(candidate))
+        return self._call(self.generate, r, "/style_gen/generate", GENERATE_TIMEOUT_S)
+
+    def _generate(self, req, res) -> None:
+        from styleg1_ros.messages import reference_from_msg
+        from tracker_node.executability import IntensityConfig, choose_intensity
+
+        _, RetargetMotion, _, _ = self._types
+        ms = float(req.min_success)
+        if not req.auto_intensity:
+            if ms != 0.0:
+                raise ValueError("min_success is the auto_intensity bound: set auto_intensity, or leave it 0")
+            g = self._ask(req, req.style_intensity, req.candidate)
+            res.success, res.message, res.motion = g.success, g.message, g.motion
+            res.chosen_intensity, res.predicted_success = g.chosen_intensity, math.nan
+            return
+        if not (math.isfinite(ms) and 0.0 <= ms <= 1.0):
+            raise ValueError(f"min_success {ms} must be in [0, 1] (0 = the default 0.95)")
+        lam_max = float(req.style_intensity)
+        if not (math.isfinite(lam_max) and lam_max >= 0.0):
+            raise ValueError(f"style_intensity {lam_max} (the largest lambda to try) must be a finite number >= 0")
+
+        def make_reference(lam: float):
+            g = self._ask(req, lam, True)
+            if not g.success:  # a bad request (an unknown style, a path outside the roots): no lambda helps
+                raise ValueError(g.message)
+            r = self._call(self.retarget, RetargetMotion.Request(motion=g.motion, publish=False),
+                           "/retarget/retarget", GENERATE_TIMEOUT_S)
+            if not r.success:
+                return None, f"the retargeter refused it ({r.message})"
+            if not r.reference.feasibility.feasible:
+                return None, "infeasible for the G1 (" + "; ".join(r.reference.feasibility.reasons) + ")"
+            return reference_from_msg(r.reference), ""
+
+        with self.auto_busy:
+            choice = choose_intensity(make_reference, self.predictor(), lam_max,
+                                      IntensityConfig(min_success=ms or 0.95, rollouts=self.predictor_rollouts))
+        if choice.lam is None:
+            raise ValueError(f"auto lambda: no intensity up to {lam_max:g} is executable: " + "; ".join(choice.report()))
+        g = self._ask(req, choice.lam, req.candidate)  # the chosen one again (same seed: the same motion), published
+        if not g.success:
+            raise ValueError(g.message)
+        res.success, res.motion = True, g.motion
+        res.chosen_intensity, res.predicted_success = float(choice.lam), float(choice.predicted)
+        res.intensity_trials = choice.report()
+        res.message = (f"{g.message}; auto lambda: {choice.lam:g} chosen (predicted success "
+                       f"{100 * choice.predicted:.0f} %, {self.predictor_rollouts} rollouts)")
 
     # ------------------------------------------------------------------ the service
     def on_change(self, req, res):

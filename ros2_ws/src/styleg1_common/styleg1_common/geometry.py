@@ -134,3 +134,9 @@ def random_small_rotation(rng: np.random.Generator, n: int, std: float) -> np.nd
     axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
     half = 0.5 * rng.normal(0.0, std, n)
     return np.concatenate([np.cos(half)[:, None], np.sin(half)[:, None] * axis], -1)
+
+
+def smoothstep(u: np.ndarray) -> np.ndarray:
+    """3u^2 - 2u^3 on u clipped to [0, 1]: a weight from 0 to 1 with zero slope at both ends (cross-fades, splices)."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)

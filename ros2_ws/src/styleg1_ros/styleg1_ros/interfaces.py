@@ -93,6 +93,7 @@ SERVICES = {
     "/style_gen/generate": "style_msgs/srv/GenerateMotion",
     "/style_gen/regenerate": "style_msgs/srv/RegenerateMotion",   # the rest of a served motion at another lambda
     "/trial/change_style": "style_msgs/srv/ChangeStyle",          # a live change of the running trial's style (director)
+    "/trial/generate": "style_msgs/srv/GenerateMotion",           # generate, with auto intensity (director)
     "/retarget/retarget": "style_msgs/srv/RetargetMotion",
     "/tracker/update_reference": "style_msgs/srv/UpdateReference",
     "/g1/reset": "style_msgs/srv/ResetSim",

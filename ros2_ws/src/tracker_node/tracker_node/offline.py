@@ -1,6 +1,6 @@
 """The deployed controller tracking a reference against the simulator core, without ROS: one implementation of an
 offline rollout for the tracker's evaluation (training.tracker.evaluate) and for the generator's executability
-check (style_gen_node.intensity).
+check (tracker_node.executability).
 
 A rollout starts like a deployed trial (the tracker asks /g1/reset for the reference's first frame, placed on the
 ground: ``G1Reference.frame_pose``), draws the bridge's domain randomisation from its seed and gives the robot a

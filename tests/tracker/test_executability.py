@@ -1,12 +1,13 @@
-"""Auto lambda: the search over the grid, the refusals it reports, and the service's end-to-end answer with the
-shipped generator and tracker (the predictor's rollouts are real simulator rollouts)."""
+"""Auto lambda: the search over the grid and the refusals it reports; the predictor's verdict on real references
+(real simulator rollouts of the shipped tracker). The ROS path (the trial director's /trial/generate) is
+tests/test_demo_options.py."""
 from __future__ import annotations
 
 import math
 
 import pytest
 
-from style_gen_node.intensity import IntensityChoice, IntensityConfig, choose_intensity
+from tracker_node.executability import IntensityChoice, IntensityConfig, choose_intensity
 
 
 class _Predictor:
@@ -43,19 +44,26 @@ def test_nothing_executable_and_bad_bounds():
             choose_intensity(lambda lam: (lam, ""), _Predictor({}), 1.0, IntensityConfig(min_success=bad))
 
 
-def test_the_service_chooses_an_executable_intensity():
+def test_the_predictor_rolls_a_generated_walk_out_in_the_simulator():
+    """The predictor's rollouts are real: a generated walk (lambda 0) is predicted to succeed, and in every rollout the
+    simulated pelvis went where the reference's went (displacement ratio within 0.5-1.5, not a robot standing)."""
+    import numpy as np
+
+    from g1_sim_bridge.sim import G1Sim
+    from human_motion.bvh import rep103_to_generator
+    from retarget_node.core import retarget_generated_why
     from style_gen_node.service import GeneratorService, Request
+    from styleg1_common.paths import deployed_tracker_policy
+    from tracker_node.executability import ExecutabilityPredictor
 
     s = GeneratorService.from_model_dir()
     assert not s.not_trained, s.not_trained  # the repository ships the checkpoints
-    r = s.handle(Request("walk", "proud", 1.0, 0, 0, 3.0, "", True, 0.9))
+    r = s.handle(Request("walk", "proud", 0.0, 0, 0, 3.0))
     assert r.success, r.message
-    assert 0.0 <= r.style_intensity <= 1.0 and r.predicted_success >= 0.9 and r.intensity_trials
-    assert r.intensity_trials[-1].startswith(f"lambda {r.style_intensity:g}: chosen") and "auto lambda" in r.message
-    # bad input for the new fields: a clear error, and the service keeps serving
-    for req, needle in ((Request("walk", "proud", 1.0, 0, 0, 3.0, "", True, float("nan")), "min_success"),
-                        (Request("walk", "proud", 1.0, 0, 0, 3.0, "", True, 1.5), "min_success"),
-                        (Request("walk", "proud", 1.0, 0, 0, 3.0, "", False, 0.9), "auto_intensity")):
-        bad = s.handle(req)
-        assert not bad.success and needle in bad.message, bad.message
-    assert s.handle(Request("walk", "proud", 0.5, 0, 0, 2.0)).success
+    ref, why = retarget_generated_why(rep103_to_generator(np.asarray(r.positions, dtype=np.float64)), "walk-l0", 20.0)
+    assert ref is not None, why
+    p, res = ExecutabilityPredictor(G1Sim(), deployed_tracker_policy(), rollouts=2).predict(ref)
+    assert p == 1.0 and len(res) == 2, [x["reason"] for x in res]
+    for x in res:
+        assert x["path"]["reference_displacement_m"] > 1.0, x["path"]
+        assert 0.5 < x["path"]["displacement_ratio"] < 1.5, x["path"]

@@ -1,12 +1,14 @@
 """Executable intensity ("auto lambda"): the strongest style, up to what the caller allows, that the robot can still
-execute.
+execute -- the tracker's own prediction of its success on a reference, and the search over lambda built on it.
 
-The paper leaves lambda to the user and shows hardware success falling with it. Here the service searches lambda
-downwards over a grid of the requested maximum (1, 0.75, 0.5, 0.25, 0 of it) and returns the first motion whose G1
+The paper leaves lambda to the user and shows hardware success falling with it. The search (``choose_intensity``)
+goes down a grid of the requested maximum (1, 0.75, 0.5, 0.25, 0 of it) and returns the first lambda whose G1
 reference passes the retargeter's feasibility filter and whose predicted tracking success is at least the caller's
-bound. The predictor is measured, not learned: ``rollouts`` seeded rollouts of the shipped tracking policy on that
-reference in the simulator core at 1 kHz, with the bridge's domain randomisation and pushes
-(``tracker_node.offline``, the tracker evaluation's own rollout), on seeds of its own (the evaluation's are others).
+bound. It knows nothing of how a reference is made: the caller passes ``make_reference(lam)`` (the trial director
+asks the generator and the retargeter; ``training.generator.auto_lambda_eval`` calls their cores). The predictor is
+measured, not learned: ``rollouts`` seeded rollouts of the shipped tracking policy on that reference in the simulator
+core at 1 kHz, with the bridge's domain randomisation and pushes (``tracker_node.offline``, the tracker evaluation's
+own rollout), on seeds of its own (the evaluation's are others).
 """
 from __future__ import annotations
 
@@ -38,18 +40,18 @@ class IntensityChoice:
 
 
 class ExecutabilityPredictor:
-    """Tracking success of a reference, predicted by seeded rollouts of the shipped policy (a G1Sim of its own)."""
+    """Tracking success of a reference, predicted by seeded rollouts of the shipped policy on ``sim`` (a
+    ``g1_sim_bridge.sim.G1Sim`` of the caller's own: the tracker knows no simulator package)."""
 
-    def __init__(self, policy: Path | None, rollouts: int = 4):
-        from g1_sim_bridge.sim import G1Sim
-        from tracker_node.controller import TrackingController
+    def __init__(self, sim, policy: Path | None, rollouts: int = 4):
+        from .controller import TrackingController
 
-        self.sim = G1Sim()
+        self.sim = sim
         self.ctl = TrackingController.from_checkpoint(Path(policy) if policy else None)
         self.rollouts = int(rollouts)
 
     def predict(self, ref, rollouts: int | None = None) -> tuple[float, list[dict]]:
-        from tracker_node.offline import run_rollout
+        from .offline import run_rollout
 
         n = int(rollouts or self.rollouts)
         res = [run_rollout(self.sim, self.ctl, ref, PREDICTOR_SEED + k) for k in range(n)]
