@@ -13,10 +13,8 @@ and Motion Puzzle's window-pair sampler.
 from __future__ import annotations
 
 import argparse
-import time
 import uuid
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -87,35 +85,6 @@ def export(path: Path, kind: str, model: torch.nn.Module, cfg, vae_ck: dict, ste
     payload["state_dict"] = C.half_weights(payload["state_dict"])
     C.atomic_save(payload, path)
     return path
-
-
-def train_loop(a, model: torch.nn.Module, opt, step: int, state: Path, wall0: float,
-               batch_loss: Callable[[int], tuple[torch.Tensor, dict]], validate: Callable[[], dict], log: C.CurveLog,
-               prog: C.Progress, write: Callable[[int, dict, float], Path], save_extra: dict,
-               shown: tuple[str, ...] | None = None) -> tuple[Path, dict]:
-    """The two baselines' loop: one gradient-clipped step per ``batch_loss(step)`` (-> loss, logged parts), then on
-    their periods validation, curves, progress, the resumable state and the loadable export
-    (``write(step, vals, wall_s)``); a last validation and export at the end."""
-    vals: dict = {}
-    t0 = time.time()
-    while step < a.steps:
-        loss, parts = batch_loss(step)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
-        step += 1
-        if step % a.val_every == 0 or step == a.steps:
-            vals = validate()
-        if step % a.log_every == 0 or step == a.steps:
-            log.add(step, wall0 + time.time() - t0, **parts, **vals)
-        prog(step, **{k: v for k, v in parts.items() if shown is None or k in shown}, **vals)
-        if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, model, opt, {"wall_s": wall0 + time.time() - t0, **save_extra})
-            if a.export_every and step % a.export_every == 0:
-                write(step, vals, wall0 + time.time() - t0)
-    vals = validate()
-    return write(step, vals, wall0 + time.time() - t0), vals
 
 
 class PairWindows:

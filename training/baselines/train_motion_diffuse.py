@@ -29,7 +29,7 @@ from style_gen_node.models.motion_diffuse import NULL, SIZES, MotionDiffuse, dif
 from training import datasets as TD
 from training.generator import common as C
 
-from . import data_summary, export, frozen_stats, resume, run_parser, train_loop, vocabularies
+from . import data_summary, export, frozen_stats, resume, run_parser, vocabularies
 
 NAME = "motion_diffuse"
 
@@ -60,10 +60,7 @@ def labelled_batch(items: list[dict], ct: torch.Tensor, st: torch.Tensor) -> tup
 def main(argv=None, index=None) -> int:
     """``index``: an already loaded MotionIndex (tests); default: the one of ``--data``/``--seed``."""
     a = parse_args(argv)
-    torch.set_num_threads(a.threads)
-    C.seed_everything(a.seed)
-    device = C.select_device(a.device)
-    t_start = time.time()
+    device, t_start = C.start_run(a)
     stats, vck = frozen_stats(a.out)
     index = index or C.load_index(a.data, a.seed, a.cache)
     contents, styles = vocabularies(index)
@@ -110,7 +107,7 @@ def main(argv=None, index=None) -> int:
         loss = diffusion_loss(model, sched, x.to(device), m.to(device), c.to(device), gen)
         return loss, {"loss": loss.item()}
 
-    out, vals = train_loop(a, model, opt, step, state, wall0, batch_loss, validate, log, prog, write,
+    out, vals = C.train_loop(a, model, opt, step, state, wall0, batch_loss, validate, log, prog, write,
                            {"vae_uid": vck["uid"], "vocab": [contents, styles]})
     print(f"[{NAME}] wrote {out} at step {step}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
     return 0

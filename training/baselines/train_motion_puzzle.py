@@ -36,7 +36,7 @@ from style_gen_node.models.style_encoder import supcon_loss
 from training.generator import common as C
 from training.generator import physics as P
 
-from . import PairWindows, data_summary, export, frozen_stats, resume, run_parser, train_loop
+from . import PairWindows, data_summary, export, frozen_stats, resume, run_parser
 
 NAME = "motion_puzzle"
 
@@ -110,10 +110,7 @@ def _weights(a) -> dict:
 def main(argv=None, index=None) -> int:
     """``index``: an already loaded MotionIndex (tests); default: the one of ``--data``/``--seed``."""
     a = parse_args(argv)
-    torch.set_num_threads(a.threads)
-    C.seed_everything(a.seed)
-    device = C.select_device(a.device)
-    t_start = time.time()
+    device, t_start = C.start_run(a)
     stats, vck = frozen_stats(a.out)
     index = index or C.load_index(a.data, a.seed, a.cache)
     train = PairWindows(index, "train", stats, a.min_len, a.max_len, a.seed)
@@ -153,7 +150,7 @@ def main(argv=None, index=None) -> int:
         b = train.batch(step, a.batch)
         return puzzle_loss(model, b["a"].to(device), b["b"].to(device), mean, std, b["style_a"], b["style_b"], **w)
 
-    out, vals = train_loop(a, model, opt, step, state, wall0, batch_loss, validate, log, prog, write,
+    out, vals = C.train_loop(a, model, opt, step, state, wall0, batch_loss, validate, log, prog, write,
                            {"vae_uid": vck["uid"]}, shown=("loss", "rec", "style", "cycle", "foot"))
     print(f"[{NAME}] wrote {out} at step {step}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
     return 0

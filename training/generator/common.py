@@ -7,7 +7,7 @@ import os
 import random
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -20,6 +20,14 @@ def select_device(name: str = "auto") -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
+
+
+def start_run(a) -> tuple[torch.device, float]:
+    """A trainer's first lines: torch's thread count (``--threads``), every seed (``--seed``), the device
+    (``--device``) -> (device, the run's start time)."""
+    torch.set_num_threads(a.threads)
+    seed_everything(a.seed)
+    return select_device(a.device), time.time()
 
 
 def seed_everything(seed: int) -> None:
@@ -214,3 +222,47 @@ def add_run_args(p, *, state_dir: Path | None, steps: int, batch: int, lr: float
         p.add_argument("--export-every", type=int, default=export_every,
                        help="also write the loadable checkpoint (0: only at the end)")
 
+
+def train_loop(a, model: torch.nn.Module, opt, step: int, state: Path, wall0: float,
+               batch_loss: Callable[[int], tuple[torch.Tensor, dict]], validate: Callable[[], dict], log: "CurveLog",
+               prog: "Progress", write: Callable[[int, dict, float], Path], save_extra: dict | Callable[[], dict] = None,
+               shown: tuple[str, ...] | None = None, after_backward: Callable[[], None] | None = None,
+               after_step: Callable[[], None] | None = None, main: bool = True) -> tuple[Path | None, dict]:
+    """Every generator trainer's loop (VAE, style encoder, denoiser, baselines): one gradient-clipped (norm 1)
+    AdamW step per ``batch_loss(step)`` (-> loss, logged parts), then on the periods of ``a`` (val_every,
+    log_every, save_every, export_every where the trainer has it) validation, curves, progress, the resumable state
+    (``save_extra``: a dict, or a function called at each save) and the loadable export (``write(step, vals,
+    wall_s)``); a last validation and export at the end. ``after_backward`` (e.g. averaging gradients across
+    ranks) runs before the clip, ``after_step`` (e.g. the EMA update) after the step; a rank that is not ``main``
+    only steps (no validation, curves, state or export; returns (None, {})).
+    Resume: ``step`` and ``wall0`` come from the state this run loaded (``load_state``)."""
+    vals: dict = {}
+    t0 = time.time()
+    export_every = int(getattr(a, "export_every", 0) or 0)
+    while step < a.steps:
+        loss, parts = batch_loss(step)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if after_backward is not None:
+            after_backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        if after_step is not None:
+            after_step()
+        step += 1
+        if not main:
+            continue
+        if step % a.val_every == 0 or step == a.steps:
+            vals = validate()
+        if step % a.log_every == 0 or step == a.steps:
+            log.add(step, wall0 + time.time() - t0, **parts, **vals)
+        prog(step, **{k: v for k, v in parts.items() if shown is None or k in shown}, **vals)
+        if step % a.save_every == 0 or step == a.steps:
+            extra = save_extra() if callable(save_extra) else dict(save_extra or {})
+            save_state(state, step, model, opt, {"wall_s": wall0 + time.time() - t0, **extra})
+            if export_every and step % export_every == 0:
+                write(step, vals, wall0 + time.time() - t0)
+    if not main:
+        return None, {}
+    vals = validate()
+    return write(step, vals, wall0 + time.time() - t0), vals

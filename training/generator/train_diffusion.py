@@ -251,43 +251,29 @@ def main(argv=None) -> int:
     vb = C.collate([val_ds[i] for i in range(min(len(val_ds), 64))])
     vcond = fz.conditions(vb, device)
     vt = torch.linspace(0, sched.num_train_timesteps - 1, vcond["z0"].shape[0]).long().to(device)
-    vals: dict = {}
-    t0 = time.time()
-    while step < a.steps:
+
+    def batch_loss(step: int):
         train_ds.set_epoch(step)
         rng = np.random.default_rng([a.seed, step, d.rank] if d.enabled else [a.seed, step])
         b = C.collate([train_ds[int(i)] for i in rng.integers(0, len(train_ds), a.batch)])
-        loss, parts = diffusion_loss(den, fz, sched, fz.conditions(b, device), variant, gen)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        distributed.average_gradients(den)
-        torch.nn.utils.clip_grad_norm_(den.parameters(), 1.0)
-        opt.step()
-        if ema is not None:
-            ema.update(den)
-        step += 1
-        if not d.is_main:
-            continue
-        if step % a.val_every == 0 or step == a.steps:
-            den.eval()
-            with torch.no_grad():
-                _, vp = diffusion_loss(den, fz, sched, vcond, replace(variant, p_drop=0.0),
-                                       torch.Generator().manual_seed(123), t=vt)
-            den.train()
-            vals = {"val_mse": vp["mse"]}
-        if step % a.log_every == 0 or step == a.steps:
-            log.add(step, wall0 + time.time() - t0, **parts, **vals)
-        prog(step, **parts, **vals)
-        if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, den, opt, {"wall_s": wall0 + time.time() - t0, "vae_uid": vck["uid"],
-                                                   **schedule, **({"ema": ema.state_dict()} if ema else {})})
-            if a.export_every and step % a.export_every == 0:
-                export_averaged(a, variant, den, ema, cfg, index, vck, sck, step, wall0 + time.time() - t0,
-                                {**vals, **schedule})
+        return diffusion_loss(den, fz, sched, fz.conditions(b, device), variant, gen)
+
+    def validate() -> dict:
+        den.eval()
+        with torch.no_grad():
+            _, vp = diffusion_loss(den, fz, sched, vcond, replace(variant, p_drop=0.0),
+                                   torch.Generator().manual_seed(123), t=vt)
+        den.train()
+        return {"val_mse": vp["mse"]}
+
+    out, _ = C.train_loop(
+        a, den, opt, step, state, wall0, batch_loss, validate, log, prog,
+        lambda s, v, w: export_averaged(a, variant, den, ema, cfg, index, vck, sck, s, w, {**v, **schedule}),
+        save_extra=lambda: {"vae_uid": vck["uid"], **schedule, **({"ema": ema.state_dict()} if ema else {})},
+        after_backward=lambda: distributed.average_gradients(den),
+        after_step=(lambda: ema.update(den)) if ema is not None else None, main=d.is_main)
     if not d.is_main:
         return 0
-    out = export_averaged(a, variant, den, ema, cfg, index, vck, sck, step, wall0 + time.time() - t0,
-                          {**vals, **schedule})
     print(f"[diffusion:{variant.name}] wrote {out} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 

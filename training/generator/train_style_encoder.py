@@ -78,10 +78,7 @@ def evaluate(enc, train_ds, val_ds, mean, std, device, n_train: int = 1024) -> d
 
 def main(argv=None) -> int:
     a = parse_args(argv)
-    torch.set_num_threads(a.threads)
-    C.seed_everything(a.seed)
-    device = C.select_device(a.device)
-    t_start = time.time()
+    device, t_start = C.start_run(a)
     index = C.load_index(a.data, a.seed, a.cache)
     stats = index.feature_stats("train")
     cfg = replace(SIZES[a.size]["style_encoder"], num_styles=len(L.STYLES))
@@ -101,35 +98,29 @@ def main(argv=None) -> int:
     print(f"[style] {count_parameters(enc) / 1e6:.2f} M parameters, {len(train_ds.clips)} clips, device {device}", flush=True)
     log = C.CurveLog(a.state_dir / "curves.csv", ["loss", "supcon", "probe_ce", "probe_acc", "val_proto_acc"], step)
     prog = C.Progress("style", a.steps, step, a.log_every)
-    t0 = time.time()
-    vals: dict = {}
     per_epoch = len(train_ds) // a.batch
     g = torch.Generator().manual_seed(a.seed)
-    while step < a.steps:
+
+    def batch_loss(step: int):
         train_ds.set_epoch(step // per_epoch)
         i0 = (step % per_epoch) * a.batch
         b = train_ds.batch(list(range(i0, i0 + a.batch)))
         x, m = normalise_batch(b, mean, std)
         x = x + a.noise * torch.randn(x.shape, generator=g) * m[..., None]
-        loss, parts = style_loss(enc, x.to(device), m.to(device), b["style"].to(device), a.temperature, a.w_probe)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(enc.parameters(), 1.0)
-        opt.step()
-        step += 1
-        if step % a.val_every == 0 or step == a.steps:
-            vals = evaluate(enc, probe_ds, val_ds, mean, std, device)
-        if step % a.log_every == 0 or step == a.steps:
-            log.add(step, wall0 + time.time() - t0, **parts, **vals)
-        prog(step, **parts, **vals)
-        if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, enc, opt, {"wall_s": wall0 + time.time() - t0})
-    vals = evaluate(enc, probe_ds, val_ds, mean, std, device)
-    meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
-            "train_wall_s": wall0 + time.time() - t0, "split_sha1": index.record()["sha1"],
-            "params": count_parameters(enc), "styles": list(L.STYLES), **vals}
-    payload = checkpoint_payload("style_encoder", enc.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex, meta=meta)
-    C.atomic_save(payload, a.out / STYLE_FILE)
+        return style_loss(enc, x.to(device), m.to(device), b["style"].to(device), a.temperature, a.w_probe)
+
+    def write(step: int, vals: dict, wall_s: float):
+        meta = {"steps": step, "batch": a.batch, "lr": a.lr, "size": a.size, "seed": a.seed,
+                "train_wall_s": wall_s, "split_sha1": index.record()["sha1"],
+                "params": count_parameters(enc), "styles": list(L.STYLES), **vals}
+        payload = checkpoint_payload("style_encoder", enc.cpu(), cfg, trained=step > 0, uid=uuid.uuid4().hex,
+                                     meta=meta)
+        enc.to(device)
+        C.atomic_save(payload, a.out / STYLE_FILE)
+        return a.out / STYLE_FILE
+
+    _, vals = C.train_loop(a, enc, opt, step, state, wall0, batch_loss,
+                           lambda: evaluate(enc, probe_ds, val_ds, mean, std, device), log, prog, write)
     print(f"[style] wrote {a.out / STYLE_FILE}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 

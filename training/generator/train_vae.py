@@ -108,10 +108,7 @@ def export(a, vae: MotionVAE, cfg, stats, index, step: int, wall_s: float, vals:
 
 def main(argv=None) -> int:
     a = parse_args(argv)
-    torch.set_num_threads(a.threads)
-    C.seed_everything(a.seed)
-    device = C.select_device(a.device)
-    t_start = time.time()
+    device, t_start = C.start_run(a)
     index = C.load_index(a.data, a.seed, a.cache)
     stats = index.feature_stats("train")
     cfg = SIZES[a.size]["vae"]
@@ -140,28 +137,12 @@ def main(argv=None) -> int:
     log = C.CurveLog(a.state_dir / "curves.csv", ["loss", "rec", "joint", "kl", "vel", "contact", "val_joint_err_cm", "val_feat_l1",
                                                    "val_contact_frac"], step)
     prog = C.Progress("vae", a.steps, step, a.log_every)
-    t0 = time.time()
-    vals: dict = {}
-    while step < a.steps:
+    def batch_loss(step: int):
         x, m = train.batch(step, a.batch)
-        loss, parts = vae_loss(vae, x.to(device), m.to(device), mean, std, a.w_rec, a.w_joint, a.w_kl, a.w_vel,
-                                a.w_contact)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(vae.parameters(), 1.0)
-        opt.step()
-        step += 1
-        if step % a.val_every == 0 or step == a.steps:
-            vals = evaluate(vae, val, mean, std, device)
-        if step % a.log_every == 0 or step == a.steps:
-            log.add(step, wall0 + time.time() - t0, **parts, **vals)
-        prog(step, **parts, **vals)
-        if step % a.save_every == 0 or step == a.steps:
-            C.save_state(state, step, vae, opt, {"wall_s": wall0 + time.time() - t0})
-            if a.export_every and step % a.export_every == 0:
-                export(a, vae, cfg, stats, index, step, wall0 + time.time() - t0, vals)
-    vals = evaluate(vae, val, mean, std, device)
-    out = export(a, vae, cfg, stats, index, step, wall0 + time.time() - t0, vals)
+        return vae_loss(vae, x.to(device), m.to(device), mean, std, a.w_rec, a.w_joint, a.w_kl, a.w_vel, a.w_contact)
+
+    out, vals = C.train_loop(a, vae, opt, step, state, wall0, batch_loss, lambda: evaluate(vae, val, mean, std, device),
+                             log, prog, lambda s, v, w: export(a, vae, cfg, stats, index, s, w, v))
     print(f"[vae] wrote {out}: {vals} ({time.time() - t_start:.0f} s)", flush=True)
     return 0
 

@@ -38,6 +38,7 @@ from styleg1_ros.realtime import (RT_PRIORITY_HELP, parse_priority, percentiles_
                                    robot_side_placement, write_stats)
 from styleg1_ros.run import Spin, run_node
 from g1_robot.model import ModelConfig
+from g1_sim_bridge.pacing import PhysicsThread, WallClockAnchor
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
 
 
@@ -165,23 +166,19 @@ class G1BridgeNode(Node):
         self._commands_since_reset = 0
         self._last_error_log = 0.0
         self.tick_stats = TickStats()
-        self._t0_wall: float | None = None      # realtime: wall time of physics step 0 of the current anchor
-        self._anchor_step = 0                  # sim step at that wall time
+        self.clock = WallClockAnchor(self.sim.dt)  # realtime: the sim step tied to a wall time (pacing.py)
         self._published_wall: dict[int, float] = {}  # sim step of a published state -> its wall time
         self.state_to_command: list[float] = []      # s, state publication -> the command answering it arrives
         self.state_to_command_at: list[float] = []   # monotonic time of each arrival
         self._publish_every = max(1, round(args.control_period / self.sim.dt))
-        self._stop = threading.Event()
         self.crashed = False
         self.stale_answers = 0  # lockstep commands that answered an older state (applied, not stepped)
-        self._t_start_wall = time.monotonic()
-        self._t_start_cpu = time.process_time()
+        self.physics = PhysicsThread(self._realtime_loop, realtime=args.mode == "realtime")
+        self._stop = self.physics.stop_event
         if args.mode == "lockstep":
             # Until a controller answers, re-send the initial state so a late joiner can start the loop.
             self.create_timer(0.25, self._announce)
             self.publish_all()
-        else:
-            self.physics = threading.Thread(target=self._realtime_loop, name="physics", daemon=True)
         self.get_logger().info(
             f"G1 bridge up: mode={args.mode}, PD {args.pd_rate:.0f} Hz, gains '{args.gain_set}', "
             f"randomization seed {args.randomize_seed}")
@@ -218,7 +215,7 @@ class G1BridgeNode(Node):
                 self.tick_stats = TickStats()
                 self.state_to_command = []
                 self.state_to_command_at = []
-                self._t_start_wall, self._t_start_cpu = time.monotonic(), time.process_time()
+                self.physics.restart_clock()
             self.commands += 1
             self._commands_since_reset += 1
             if self.args.mode == "lockstep":
@@ -315,29 +312,26 @@ class G1BridgeNode(Node):
 
     def _reanchor(self, now: float) -> None:
         """Tie the current sim step to the wall time ``now`` (start, reset, or after a long stall)."""
-        self._t0_wall, self._anchor_step = now, self.sim.step_count
+        self.clock.anchor(now, self.sim.step_count)
         self._published_wall.clear()
-
-    def _due_step(self, now: float) -> int:
-        return self._anchor_step + int((now - self._t0_wall) / self.sim.dt)
 
     def _catch_up(self, now: float) -> None:
         """Step the physics to the step due at wall time ``now``: in C, one call per stretch between two
         state publications (which happen at every multiple of the control period the physics passes)."""
-        if self._t0_wall is None:
+        if not self.clock.anchored:
             return
-        due = self._due_step(now)
-        if (due - self.sim.step_count) * self.sim.dt > 0.5:
+        behind = self.clock.stalled(now, self.sim.step_count)
+        if behind:
             # the machine stalled for longer than a blink: re-anchor instead of sprinting to catch up
-            self.get_logger().warning(f"physics fell {(due - self.sim.step_count) * self.sim.dt * 1e3:.0f} ms "
-                                      f"behind the wall clock: re-anchoring")
+            self.get_logger().warning(f"physics fell {behind * 1e3:.0f} ms behind the wall clock: re-anchoring")
             self._reanchor(now)
             return
+        due = self.clock.due(now)
         every = self._publish_every
         while self.sim.step_count < due:
             start = self.sim.step_count
-            stop = min(due, (start // every + 1) * every)
-            lateness = now - (self._t0_wall + (stop - self._anchor_step) * self.sim.dt)
+            stop = min(due, self.clock.next_multiple(start, every))
+            lateness = now - self.clock.wall_of(stop)
             self.sim.step(stop - start)
             if self.sim.step_count < start:  # the simulator reset itself (blow-up): restart the clock there
                 self._reanchor(time.perf_counter())
@@ -364,10 +358,10 @@ class G1BridgeNode(Node):
         wake_every = max(1, min(self._publish_every, self.SUBSTEP_WAKE))
         while not self._stop.is_set():
             with self.lock:
-                next_wake = (self.sim.step_count // wake_every + 1) * wake_every
                 # just after the step is due: a wake-up a hair early would floor to the step before and leave
                 # the publication for the next wake-up
-                wake_at = self._t0_wall + (next_wake - self._anchor_step) * self.sim.dt + self.WAKE_MARGIN_S
+                wake_at = self.clock.wall_of(self.clock.next_multiple(self.sim.step_count, wake_every)) \
+                    + self.WAKE_MARGIN_S
             delay = wake_at - time.perf_counter()
             if delay > 0:
                 self._stop.wait(delay)
@@ -375,18 +369,14 @@ class G1BridgeNode(Node):
                 self._catch_up(time.perf_counter())
 
     def start(self) -> None:
-        if self.args.mode == "realtime":
-            self.physics.start()
+        self.physics.start()
 
     def stop(self) -> dict:
-        self._stop.set()
-        if self.args.mode == "realtime" and self.physics.is_alive():
-            self.physics.join(timeout=2.0)
-        wall = time.monotonic() - self._t_start_wall
+        wall, cpu_share = self.physics.stop()
         stats = {
             "mode": self.args.mode, "wall_s": wall, "sim_time_s": self.sim.sim_time,
             "stale_answers": self.stale_answers,
-            "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9),
+            "cpu_share": cpu_share,
             "commands": self.commands, "rejected": self.rejected, "ticks": self.tick_stats.summary(),
             "state_to_command": percentiles_ms(self.state_to_command),
             # (monotonic arrival time s, latency ms) of each: a run's report takes the trial's window from them

@@ -35,6 +35,7 @@ from unitree_hg.msg import LowCmd, LowState
 from g1_robot import CONTROL_PERIOD_S
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.node import apply_perturb, apply_reset
+from g1_sim_bridge.pacing import PhysicsThread, WallClockAnchor
 from g1_sim_bridge.sim import G1Sim, InvalidPose, InvalidTargets, SimConfig
 from styleg1_common.geometry import rpy_from_wxyz
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
@@ -74,6 +75,7 @@ class UnitreeSimNode(Node):
         self.sim = G1Sim(SimConfig(model=ModelConfig(timestep=1.0 / a.pd_rate, gain_set=a.gain_set),
                                    control_period=1.0 / a.lowstate_rate,
                                    stale_periods=max(1, round(a.command_timeout_s * a.lowstate_rate))))
+        self.clock = WallClockAnchor(self.sim.dt)  # realtime: the sim step tied to a wall time (pacing.py)
         if a.randomize_seed >= 0:
             self.sim.randomize(a.randomize_seed)
         self.steps_per_state = max(1, round(1.0 / (a.lowstate_rate * self.sim.dt)))
@@ -100,13 +102,11 @@ class UnitreeSimNode(Node):
         self.crc_errors = 0
         self.refused = 0
         self.lowstates = 0
-        self._stop = threading.Event()
-        self._t_start_wall, self._t_start_cpu = time.monotonic(), time.process_time()
+        self.physics = PhysicsThread(self._paced, realtime=a.mode == "realtime")
+        self._stop = self.physics.stop_event
         if a.mode == "lockstep":
             self.create_timer(0.25, self._announce)
             self.publish_state()
-        else:
-            self.physics = threading.Thread(target=self._paced, name="physics", daemon=True)
         self.get_logger().info(f"simulated G1 behind lowcmd / lowstate up: mode={a.mode}, PD {a.pd_rate:.0f} Hz, "
                                f"lowstate {a.lowstate_rate:.0f} Hz")
 
@@ -141,7 +141,7 @@ class UnitreeSimNode(Node):
                 return res
             self.epoch += 1
             self.commands_since_reset = 0
-            self._anchor = (time.perf_counter(), self.sim.step_count)
+            self.clock.anchor(time.perf_counter(), self.sim.step_count)
             res.success, res.reset_count = True, self.epoch
             self.get_logger().info(f"{res.message} (epoch {self.epoch})")
             self.publish_state()
@@ -206,37 +206,33 @@ class UnitreeSimNode(Node):
         """Wake at every lowstate period of the wall clock, step the physics up to it, publish."""
         self.get_logger().info(f"physics thread: {raise_thread_priority(parse_priority(str(self.args.rt_priority)))}")
         with self.lock:
-            self._anchor = (time.perf_counter(), self.sim.step_count)
+            self.clock.anchor(time.perf_counter(), self.sim.step_count)
         while not self._stop.is_set():
             with self.lock:
-                t0, s0 = self._anchor
-                next_step = (self.sim.step_count // self.steps_per_state + 1) * self.steps_per_state
-                wake = t0 + (next_step - s0) * self.sim.dt
+                wake = self.clock.wall_of(self.clock.next_multiple(self.sim.step_count, self.steps_per_state))
             delay = wake - time.perf_counter()
             if delay > 0:
                 self._stop.wait(delay)
             with self.lock:
-                t0, s0 = self._anchor
-                due = s0 + int((time.perf_counter() - t0) / self.sim.dt + 1e-9)
-                if (due - self.sim.step_count) * self.sim.dt > 0.5:
-                    self.get_logger().warning("physics fell behind the wall clock by > 0.5 s: re-anchoring")
-                    self._anchor = (time.perf_counter(), self.sim.step_count)
+                now = time.perf_counter()
+                behind = self.clock.stalled(now, self.sim.step_count)
+                if behind:
+                    self.get_logger().warning(f"physics fell {behind * 1e3:.0f} ms behind the wall clock: "
+                                              f"re-anchoring")
+                    self.clock.anchor(now, self.sim.step_count)
                     continue
+                due = self.clock.due(now)
                 if due > self.sim.step_count:
                     self._step(due - self.sim.step_count)
 
     def start(self) -> None:
-        if self.args.mode == "realtime":
-            self.physics.start()
+        self.physics.start()
 
     def stop(self) -> dict:
-        self._stop.set()
-        if self.args.mode == "realtime" and self.physics.is_alive():
-            self.physics.join(timeout=2.0)
-        wall = time.monotonic() - self._t_start_wall
+        _, cpu_share = self.physics.stop()
         return {"mode": self.args.mode, "sim_time_s": self.sim.sim_time, "lowcmds": self.commands,
                 "lowstates": self.lowstates, "crc_errors": self.crc_errors, "refused": self.refused,
-                "resets": self.epoch, "cpu_share": (time.process_time() - self._t_start_cpu) / max(wall, 1e-9),
+                "resets": self.epoch, "cpu_share": cpu_share,
                 "lowstate_gap": percentiles_ms(self.pub_gaps)}
 
 
