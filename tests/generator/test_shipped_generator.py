@@ -9,6 +9,7 @@ gives (the style ignored: SRA(1) ~ SRA(0) ~ 5 %).
 """
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 N_ACTIONS = 16
@@ -37,6 +38,7 @@ def shipped(shared_data):
 def scores(shipped):
     from human_motion import eval_nets as E
     from human_motion.features import joints_from_features
+    from training.generator.lever_eval import bone_length_std_mm
     from training.generator.protocol import generate_set
     from training.generator.scores import kinematic_scores, recognition_scores
 
@@ -77,23 +79,28 @@ def test_generated_motion_steps_like_real_motion(scores):
 
 @pytest.fixture(scope="module")
 def served(shipped):
-    """The same 16 actions at lambda 1 as the node serves them, with and without its foot lock."""
+    """The same 16 actions at lambda 1 as the node serves them (rigid skeleton, foot lock), and as decoded."""
     import dataclasses
 
     from human_motion.features import joints_from_features
     from style_gen_node.pipeline import PRODUCT_SAMPLER
+    from training.generator.lever_eval import bone_length_std_mm
     from training.generator.protocol import generate_set
     from training.generator.scores import kinematic_scores, recognition_scores
 
     index, actions, bundle, net, ck = shipped
     out = {}
-    for name, sampler in (("locked", PRODUCT_SAMPLER), ("unlocked", dataclasses.replace(PRODUCT_SAMPLER, foot_lock=False))):
+    raw = dataclasses.replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False)
+    for name, sampler in (("locked", PRODUCT_SAMPLER), ("unlocked", raw)):
         gen = generate_set(bundle, index, actions, 1.0, None, sampler=sampler)
         out[name] = {**recognition_scores(net, ck, [x["features"] for x in gen], actions, None),
-                     **kinematic_scores([x["joints"] for x in gen])}
+                     **kinematic_scores([x["joints"] for x in gen]),
+                     "bone_mm": float(np.mean([bone_length_std_mm(x["joints"]) for x in gen])),
+                     "agree": max(float(np.abs(joints_from_features(x["features"]) - x["joints"]).max()) for x in gen)}
     real = kinematic_scores([joints_from_features(index.data(a.content).features[:a.frames]) for a in actions])
     print("\nserved at lambda 1: " + "; ".join(f"{k}: SRA {100 * r['SRA']:.1f} %, CRA {100 * r['CRA']:.1f} %, FSF "
-                                              f"{r['FSF']:.4f}, J_pos {r['J_pos']:.3f}" for k, r in out.items())
+                                              f"{r['FSF']:.4f}, J_pos {r['J_pos']:.3f}, bone-length std "
+                                              f"{r['bone_mm']:.2f} mm" for k, r in out.items())
           + f"; real contents FSF {real['FSF']:.4f}, J_pos {real['J_pos']:.3f}")
     return out, real
 
@@ -105,3 +112,10 @@ def test_the_served_motion_does_not_skate_and_keeps_its_style(served):
     assert abs(s["locked"]["SRA"] - s["unlocked"]["SRA"]) <= 1 / N_ACTIONS  # the lock leaves the style alone
     assert abs(s["locked"]["CRA"] - s["unlocked"]["CRA"]) <= 1 / N_ACTIONS
     assert s["locked"]["J_pos"] <= 1.6 * real["J_pos"]
+
+
+def test_the_served_skeleton_is_rigid_and_its_features_say_so(served):
+    s, _ = served
+    assert s["unlocked"]["bone_mm"] > 3.0   # the decoder's bones stretch and shrink within a motion...
+    assert s["locked"]["bone_mm"] <= 0.1     # ...the served ones do not (issue target: <= 1 mm)
+    assert s["locked"]["agree"] <= 1e-4      # and the served features decode to the served joints

@@ -3,7 +3,7 @@
     python -m training.experiments.reextract_probe --split val --actions 48 --out runs/reextract_probe.json
 
 The judges read root-relative joints (dims 0:67, ``human_motion.eval_nets``), i.e. the served joints. FMD (judge 1)
-of the node's motions at ``--lam`` (foot lock off, so the denoiser's own output is probed), of the
+of the node's motions at ``--lam`` (foot lock and rigid skeleton off, so the denoiser's own output is probed), of the
 same motions' features extracted again from their joints (``human_motion.features.extract_features``, the
 extraction that made the real clips' features), of the real content clips and of their round trip; then each
 feature block of the raw features replaced by the re-extracted one and the reverse (only the blocks the judge
@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         return float(np.linalg.norm((f[:, 4:67] - g[:, 4:67]).reshape(len(f), 21, 3), axis=-1).mean())
 
     content = [index.data(x.content).features[:x.frames].astype(np.float64) for x in actions]
-    gen = generate_set(bundle, index, actions, a.lam, None, sampler=replace(PRODUCT_SAMPLER, foot_lock=False))
+    gen = generate_set(bundle, index, actions, a.lam, None, sampler=replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False))
     raw = [g["features"][:-1].astype(np.float64) for g in gen]  # extraction drops the last frame
     again = [F.extract_features(g["joints"]) for g in gen]
     res = {"split": a.split, "actions": len(actions), "lambda": a.lam,

@@ -28,6 +28,14 @@ def dataset2_actions(index, n: int, seed: int = 0, split: str = "val"):
     return select_actions(index, n, seed, split=split, dataset="dataset-2")
 
 
+def bone_length_std_mm(joints) -> float:
+    """Bone-length variation of one motion: each bone's standard deviation over the frames, mean over the 21 bones
+    (mm; every real clip of the data: 0)."""
+    from human_motion.skeleton import bone_lengths
+
+    return float(1e3 * bone_lengths(np.asarray(joints, dtype=np.float64))[:, 1:].std(0).mean())
+
+
 def main(argv=None) -> int:
     import torch
 
@@ -56,6 +64,14 @@ def main(argv=None) -> int:
     ap.add_argument("--fmd-reference", default="train", help="split whose real dataset-2 clips FMD compares with")
     ap.add_argument("--foot-lock", action="store_true",
                     help="apply the node's foot lock (human_motion.foot_lock.lock_features) to every generated motion")
+    ap.add_argument("--served", action="store_true",
+                    help="generate as the node serves (style_gen_node.pipeline.PRODUCT_SAMPLER: --guidance values are "
+                         "lambda, the content start and its ramp near lambda 0, the rigid skeleton and the foot lock; "
+                         "--strength, --steps, --rigid and --foot-lock are the sampler's then)")
+    ap.add_argument("--rigid", choices=("rig", "own"), default=None,
+                    help="re-pose every generated motion on constant bone lengths first (human_motion.rigid: the "
+                         "data's rig, or the motion's own median lengths; before the foot lock where both are on)")
+    ap.add_argument("--rigid-method", choices=("project", "chain"), default="project")
     ap.add_argument("--reextract", action="store_true",
                     help="also FMD of features extracted again from the generated joints (re-posed on the canonical "
                          "skeleton; training.experiments.reextract_probe says why it differs)")
@@ -94,8 +110,25 @@ def main(argv=None) -> int:
         print(f"[lever_eval] real content clips, features extracted again from their joints: FMD "
               f"{real_content_fmd_re:.0f}", flush=True)
     rows = []
+    if a.served:
+        from style_gen_node.pipeline import PRODUCT_SAMPLER
+
+        a.strength, a.rigid, a.foot_lock = [PRODUCT_SAMPLER.start], None, False
     for strength, g in [(st, g) for st in a.strength for g in a.guidance]:
-        gen = generate_set(bundle, index, actions, g, a.steps, strength=strength)
+        if a.served:
+            gen = generate_set(bundle, index, actions, g, None, sampler=PRODUCT_SAMPLER)
+            strength = PRODUCT_SAMPLER.start_at(g)
+        else:
+            gen = generate_set(bundle, index, actions, g, a.steps, strength=strength)
+        for x in gen:
+            x["bone_length_std_mm"] = bone_length_std_mm(x["joints"])
+        if a.rigid:
+            from human_motion.rigid import rigid_features
+
+            for x in gen:
+                f, j = rigid_features(x["features"], a.rigid, a.rigid_method)
+                x["moved_m"] = float(np.linalg.norm(j - x["joints"], axis=-1).mean())
+                x["features"], x["joints"] = f.astype(np.float32), j.astype(np.float32)
         if a.foot_lock:
             from human_motion.foot_lock import lock_features
 
@@ -105,7 +138,10 @@ def main(argv=None) -> int:
         r = recognition_scores(net, ck, [x["features"] for x in gen], actions, real_emb)
         k = kinematic_scores([x["joints"] for x in gen])
         row = {"guidance": g, "strength": strength, "SRA": r["SRA"], "leakage": r["SRA_content_style"], "CRA": r["CRA"], "FMD": r["FMD"],
-               **k}
+               **k, "bone_length_std_mm_decoded": float(np.mean([x["bone_length_std_mm"] for x in gen])),
+               "bone_length_std_mm": float(np.mean([bone_length_std_mm(x["joints"]) for x in gen]))}
+        if a.rigid:
+            row["rigid_moved_m"] = float(np.mean([x["moved_m"] for x in gen]))
         if a.reextract:
             row["FMD_reextracted"] = reextracted_fmd([x["joints"] for x in gen])
         if net2 is not None:
@@ -114,12 +150,13 @@ def main(argv=None) -> int:
             print(f"[lever_eval]   judge 2 ({a.judge2.parent.name}): SRA {100 * r2['SRA']:.1f} % leakage "
                   f"{100 * r2['SRA_content_style']:.1f} % CRA {100 * r2['CRA']:.1f} %", flush=True)
         rows.append(row)
-        print(f"[lever_eval] {den.name} strength {strength} lambda {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
+        print(f"[lever_eval] {den.name} start {strength:g} {'lambda' if a.served else 'guidance weight'} {g}: SRA {100 * row['SRA']:.1f} % leakage {100 * row['leakage']:.1f} % "
               f"CRA {100 * row['CRA']:.1f} % FMD {row['FMD']:.0f}"
               + (f" (re-extracted {row['FMD_reextracted']:.0f})" if a.reextract else "")
               + f" FSF {row['FSF']:.4f} A_pos {row['A_pos']:.3f} J_pos {row['J_pos']:.3f} contact "
-                f"{row['contact_fraction']:.2f}", flush=True)
-    res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows, "foot_lock": a.foot_lock,
+                f"{row['contact_fraction']:.2f} bone-length std {row['bone_length_std_mm']:.2f} mm (decoded "
+                f"{row['bone_length_std_mm_decoded']:.2f})", flush=True)
+    res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows, "foot_lock": a.foot_lock, "rigid": a.rigid, "served": a.served,
            "real_content_fmd": real_content_fmd,
            "real_content_fmd_reextracted": real_content_fmd_re if a.reextract else None, "fmd_reference": a.fmd_reference,
            "meta": bundle.denoiser_meta if hasattr(bundle, "denoiser_meta") else {}, "wall_s": time.time() - t0}

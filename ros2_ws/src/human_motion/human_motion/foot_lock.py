@@ -128,23 +128,10 @@ def lock_features(features: np.ndarray, cfg: FootLockConfig = FootLockConfig()) 
     features from the locked joints would also re-canonicalise the skeleton, which changes the judge's view of
     a generated motion by itself; the evaluation report measures that separately.)
     """
-    import torch
-
-    from .features import _tqrot, joints_from_features, recover_root_rot_pos
+    from .features import joints_from_features
+    from .rigid import write_joints
 
     f = np.asarray(features, dtype=np.float64)
-    joints = joints_from_features(f)
-    locked = foot_lock(joints, cfg)
-    legs = sorted({i for leg in LEGS for i in leg[1:]})
-    quat, _ = recover_root_rot_pos(torch.as_tensor(f))
-    q = quat.numpy()
-    world = locked[:, legs] - np.stack([joints[:, 0, 0], np.zeros(len(f)), joints[:, 0, 2]], -1)[:, None]
-    qb = torch.as_tensor(np.broadcast_to(q[:, None], world.shape[:-1] + (4,)).copy())
-    local = _tqrot(qb, torch.as_tensor(world)).numpy()
-    step = locked[1:, legs] - locked[:-1, legs]
-    vel = _tqrot(qb[:-1], torch.as_tensor(step)).numpy()
-    out = f.copy()
-    for k, i in enumerate(legs):
-        out[:, 4 + 3 * (i - 1):4 + 3 * i] = local[:, k]
-        out[:-1, 193 + 3 * i:193 + 3 * (i + 1)] = vel[:, k]
+    locked = foot_lock(joints_from_features(f), cfg)
+    out = write_joints(f, locked, sorted({i for leg in LEGS for i in leg[1:]}))
     return out.astype(np.asarray(features).dtype), joints_from_features(out)

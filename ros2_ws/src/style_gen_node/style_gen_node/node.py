@@ -61,6 +61,10 @@ class GenOptions:
     foot_lock: bool = option(PRODUCT_SAMPLER.foot_lock, "pin each stance foot where it lands (legs re-solved by "
                              "two-bone IK; FSF 0.0061 -> 0.0001 on validation at unchanged style, "
                              "reports/evaluation/report.md)")
+    start_ramp: float = option(PRODUCT_SAMPLER.ramp, "below this lambda the start comes down linearly to 0.05 at "
+                               "lambda 0, the content as it is (0: the same start at every lambda)", lo=0.0, hi=5.0)
+    rigid_skeleton: bool = option(PRODUCT_SAMPLER.rigid, "hold every bone at one length (the motion's own median; "
+                                  "bone-length variation 6-7 mm -> 0 at unchanged style, reports/evaluation/report.md)")
     queue_depth: int = option(100, "requests held while one is generated", lo=1, hi=10000)
     threads: int = option(1, "torch threads", lo=1, hi=256)
 
@@ -89,7 +93,8 @@ class StyleGenNode(Node):
         torch.set_num_threads(args.threads)
         roots = [Path(r) for r in args.allowed_root] or [data_root(), repo_root()]
         sampler = Sampler(steps=args.default_steps, start=args.sampler_start, guidance_gain=args.guidance_gain,
-                          foot_lock=args.foot_lock)
+                          foot_lock=args.foot_lock, rigid=args.rigid_skeleton,
+                          ramp=args.start_ramp)
         cfg = ServiceConfig(allowed_roots=roots, max_intensity=args.max_intensity, max_steps=args.max_steps,
                             sampler=sampler)
         self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser, args.model)

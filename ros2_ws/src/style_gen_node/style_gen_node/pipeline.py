@@ -50,29 +50,60 @@ class Sampler:
     written back into the features so both outputs agree): the denoiser's motion slides its stance feet at 2.6x
     real clips, which a robot cannot do; on validation the lock takes FSF 0.0061 -> 0.0001 at unchanged SRA, CRA
     and FMD (reports/evaluation/report.md, the foot lock's table).
+
+    Near lambda = 0 ("the content as it is") the start comes down with lambda: from ``start`` at ``ramp`` and
+    above to ``start_min`` at 0 (``start_at``). Noising the content's latent to 0.75 and denoising it without style
+    guidance is a round trip through the denoiser that costs realism by itself (validation, lambda 0: FMD 420 from
+    0.75, 177 from 0.05, real content clips 150; J_pos 0.531 -> 0.437, real 0.367), and at lambda 0 nothing
+    calls for it.
+
+    ``rigid`` holds every bone at one length (``human_motion.rigid``: the motion's own median length of each bone,
+    the length errors shared between both ends of each bone, written back into the features), before the lock: the
+    decoder's bones vary by 6-7 mm within a motion (real clips: 0); on validation the rigid skeleton leaves SRA, CRA,
+    FMD, FSF and J_pos within noise (reports/evaluation/report.md, the rigid skeleton's table).
     """
 
     steps: int = 10
     start: float = 0.75          # 0: pure noise (the paper's sampler)
     guidance_gain: float = 2.0   # guidance weight = gain x lambda
     foot_lock: bool = True
+    rigid: bool = True
+    start_min: float = 0.05      # the start at lambda 0 (0 < start_min <= start)
+    ramp: float = 0.25           # lambda from which the start is ``start`` (0: no ramp)
 
     def weight(self, lam: float) -> float:
         return float(self.guidance_gain * lam)
 
+    def start_at(self, lam: float) -> float:
+        """The noise level the content's latent is taken to for a request at ``lam`` (0: pure noise)."""
+        if self.start <= 0.0 or self.ramp <= 0.0 or lam >= self.ramp:
+            return float(self.start)
+        lo = min(self.start_min, self.start)
+        return float(lo + (self.start - lo) * max(lam, 0.0) / self.ramp)
+
     def finish(self, feats: torch.Tensor, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Decoded (B, T, 263) raw features and (B, T, 22, 3) joints -> what a request is served (foot lock)."""
-        if not self.foot_lock:
+        """Decoded (B, T, 263) raw features and (B, T, 22, 3) joints -> what a request is served (rigid skeleton,
+        foot lock)."""
+        if not (self.foot_lock or self.rigid):
             return feats, joints
         from human_motion.foot_lock import lock_features
+        from human_motion.rigid import rigid_features
 
-        out = [lock_features(f) for f in feats.detach().cpu().double().numpy()]
+        def one(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            j = None
+            if self.rigid:
+                f, j = rigid_features(f, "own")
+            if self.foot_lock:
+                f, j = lock_features(f)
+            return f, j
+
+        out = [one(f) for f in feats.detach().cpu().double().numpy()]
         return (torch.as_tensor(np.stack([o[0] for o in out])).to(feats),
                 torch.as_tensor(np.stack([o[1] for o in out])).to(joints))
 
 
 PRODUCT_SAMPLER = Sampler()
-NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0, foot_lock=False)  # the paper's: DDIM from pure noise, weight = lambda
+NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0, foot_lock=False, rigid=False, ramp=0.0)  # the paper's: DDIM from pure noise, weight = lambda
 
 
 def default_model_dir() -> Path:
@@ -204,7 +235,7 @@ class GeneratorBundle:
                        keep: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """The clean latent (B, S, dz) ``stylize`` decodes; ``keep`` inpaints (``diffusion.ddim_sample``)."""
         return self.generate_latent(content_norm, style_emb, sampler.weight(lam), seed, steps or sampler.steps,
-                                    content_latent=content_latent, strength=sampler.start, keep=keep)
+                                    content_latent=content_latent, strength=sampler.start_at(lam), keep=keep)
 
     @torch.no_grad()
     def decode(self, z: torch.Tensor, frames: int) -> tuple[torch.Tensor, torch.Tensor]:

@@ -384,7 +384,7 @@ class GeneratorService:
             msg = (f"generated {T} frames ({T / FPS:g} s) by the MotionDiffuse-style baseline from the labels "
                    f"({content.label}, {style.label}), lambda {g:g}, seed {seed}")
         else:
-            how = (f"from the content noised to {sampler.start:g}, guidance weight {sampler.weight(g):g}"
+            how = (f"from the content noised to {sampler.start_at(g):g}, guidance weight {sampler.weight(g):g}"
                    if sampler.start > 0 else f"guidance weight {sampler.weight(g):g}")
             msg = f"generated {T} frames ({T / FPS:g} s) with {steps} DDIM steps, lambda {g:g} ({how}), seed {seed}"
         if notes:
