@@ -45,6 +45,7 @@ def test_a_bad_option_stops_the_node_naming_it(tmp_path, params, needle):
         with pytest.raises(RuntimeError) as e:
             g.start(python_module("tracker_node", "tracker_node.node", *ros_params(**params)), wait_ready=60.0)
     assert needle in str(e.value), str(e.value)
+    assert "Traceback" not in str(e.value)  # a user's mistake is said in one line, not as a crash
 
 
 def test_an_old_style_flag_is_refused_with_the_way_to_set_options(tmp_path):

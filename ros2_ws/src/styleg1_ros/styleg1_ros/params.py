@@ -20,6 +20,10 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 
+
+class ParameterError(ValueError):
+    """A ROS parameter a node cannot take (out of range, wrong type, not one of its choices): said in one line."""
+
 def option(default: Any, description: str, *, lo: float | None = None, hi: float | None = None,
            choices: tuple | None = None, dynamic: bool = False) -> Any:
     """A dataclass field that is also a ROS parameter (``dynamic``: the value's type may vary, e.g. a
@@ -78,11 +82,11 @@ def declare_options(node, cls: type[T]) -> T:
             try:
                 value = node.declare_parameter(f.name, default, d).value
             except Exception as e:  # rclpy raises its own types for out-of-range / wrong-type overrides
-                raise ValueError(f"{node.get_name()}: parameter {f.name!r}: {e}") from None
+                raise ParameterError(f"{node.get_name()}: parameter {f.name!r}: {e}") from None
         if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if m.get("choices") and value not in m["choices"]:
-            raise ValueError(f"{node.get_name()}: parameter {f.name!r} is {value!r}; expected one of {m['choices']}")
+            raise ParameterError(f"{node.get_name()}: parameter {f.name!r} is {value!r}; expected one of {m['choices']}")
         if kind == "path":
             value = Path(value) if value else None
         elif kind in ("int_list", "str_list"):

@@ -59,9 +59,16 @@ def run_node(name: str, build: Callable[[list[str]], Spin], argv: list[str] | No
               f"`--ros-args -p name:=value` or `--ros-args --params-file FILE` (docs/params.example.yaml)",
               file=sys.stderr, flush=True)
         return 2
+    from .params import ParameterError
+
     rclpy.init(args=[sys.argv[0], *argv])
     try:
         spin = build(rest)
+    except ParameterError as e:  # a user's mistake, not a bug: the message, no traceback
+        print(f"{e}", file=sys.stderr, flush=True)
+        if rclpy.ok():
+            rclpy.shutdown()
+        return 2
     except BaseException:
         if rclpy.ok():
             rclpy.shutdown()
