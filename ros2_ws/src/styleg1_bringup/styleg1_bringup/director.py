@@ -85,10 +85,10 @@ class TrialDirector:
         self._thread.start()
 
     def wait_ready(self, timeout: float = 30.0) -> None:
-        """Until the three services a change calls are matched (so the first change does not wait for discovery:
+        """Until the four services the director calls are matched (so the first change does not wait for discovery:
         measured 3 s of a first change spent on it)."""
-        for client, name in ((self.generate, "/style_gen/generate"), (self.regenerate, "/style_gen/regenerate"), (self.retarget, "/retarget/retarget"),
-                             (self.update, "/tracker/update_reference")):
+        for client, name in ((self.generate, "/style_gen/generate"), (self.regenerate, "/style_gen/regenerate"),
+                             (self.retarget, "/retarget/retarget"), (self.update, "/tracker/update_reference")):
             if not client.wait_for_service(timeout_sec=timeout):
                 raise RuntimeError(f"the trial director found no {name} within {timeout:g} s")
 
