@@ -119,7 +119,8 @@ def foot_lock(joints: np.ndarray, cfg: FootLockConfig = FootLockConfig()) -> np.
     return out
 
 
-def lock_features(features: np.ndarray, cfg: FootLockConfig = FootLockConfig()) -> tuple[np.ndarray, np.ndarray]:
+def lock_features(features: np.ndarray, cfg: FootLockConfig = FootLockConfig(),
+                  joints: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Raw 263-dim features ``(T, 263)`` -> (features, joints) with the stance feet locked.
 
     Only the leg joints' local positions (ric) and local velocities change, written in the features' own root
@@ -132,6 +133,7 @@ def lock_features(features: np.ndarray, cfg: FootLockConfig = FootLockConfig()) 
     from .rigid import write_joints
 
     f = np.asarray(features, dtype=np.float64)
-    locked = foot_lock(joints_from_features(f), cfg)
-    out = write_joints(f, locked, sorted({i for leg in LEGS for i in leg[1:]}))
+    own = joints_from_features(f) if joints is None else np.asarray(joints, dtype=np.float64)  # (the caller's decode)
+    locked = foot_lock(own, cfg)
+    out = write_joints(f, locked, sorted({i for leg in LEGS for i in leg[1:]}), old=own)
     return out.astype(np.asarray(features).dtype), joints_from_features(out)

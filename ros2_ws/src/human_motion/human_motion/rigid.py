@@ -27,33 +27,41 @@ def rigid_joints(joints: np.ndarray, lengths: np.ndarray = DATA_RIG_BONE_LENGTHS
     return out
 
 
-def project_lengths(joints: np.ndarray, lengths: np.ndarray, iterations: int = 30) -> np.ndarray:
-    """The constant-length pose nearest the given one: each bone's length error shared between its two ends,
-    over the whole tree, ``iterations`` sweeps (position-based projection), then ``rigid_joints`` for the exact
-    lengths. The greedy ``rigid_joints`` alone puts every length error on the child, so errors pile up towards
-    the hands and feet; shared, the extremities stay near where they were decoded."""
+_CHILD = np.arange(1, NUM_JOINTS)
+_PARENT = np.asarray(SMPL22_PARENTS[1:])
+# incidence of the 21 bones on the 22 joints: +1 at a bone's parent, -1 at its child; and each joint's bone count
+_INCIDENCE = np.zeros((NUM_JOINTS, NUM_JOINTS - 1))
+_INCIDENCE[_PARENT, np.arange(NUM_JOINTS - 1)] += 1.0
+_INCIDENCE[_CHILD, np.arange(NUM_JOINTS - 1)] -= 1.0
+_DEGREE = np.abs(_INCIDENCE).sum(1)
+
+
+def project_lengths(joints: np.ndarray, lengths: np.ndarray, iterations: int = 6, exact: bool = True) -> np.ndarray:
+    """The constant-length pose nearest the given one: each bone's length error shared between its two ends, all
+    bones at once (a Jacobi sweep: each joint moves by the mean of its bones' corrections), ``iterations`` sweeps,
+    then (``exact``) ``rigid_joints`` for the exact lengths. The greedy ``rigid_joints`` alone puts every length error on the
+    child, so errors pile up towards the hands and feet; shared, the extremities stay near where they were decoded."""
     x = np.asarray(joints, dtype=np.float64).copy()
+    target = np.asarray(lengths, dtype=np.float64)[_CHILD]
     for _ in range(int(iterations)):
-        for k in range(1, NUM_JOINTS):
-            p = SMPL22_PARENTS[k]
-            d = x[:, k] - x[:, p]
-            n = np.linalg.norm(d, axis=-1, keepdims=True)
-            corr = 0.5 * (n - lengths[k]) * d / np.maximum(n, 1e-9)
-            x[:, k] -= corr
-            x[:, p] += corr
-    return rigid_joints(x, lengths)
+        d = x[:, _CHILD] - x[:, _PARENT]                                   # (T, 21, 3)
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        corr = 0.5 * (n - target[:, None]) * d / np.maximum(n, 1e-9)       # moves the child towards the parent
+        x += np.matmul(_INCIDENCE, corr) / _DEGREE[:, None]
+    return rigid_joints(x, lengths) if exact else x
 
 
-def write_joints(features: np.ndarray, joints: np.ndarray, which: list[int]) -> np.ndarray:
+def write_joints(features: np.ndarray, joints: np.ndarray, which: list[int], old: np.ndarray | None = None) -> np.ndarray:
     """Raw features ``(T, 263)`` with joints ``which`` (non-root SMPL-22 indices) moved to ``joints`` ``(T, 22, 3)``:
     their local positions (ric) and local velocities written in the features' own root frame, every other channel
-    as it was, so ``joints_from_features`` of the result returns ``joints`` at those indices."""
+    as it was, so ``joints_from_features`` of the result returns ``joints`` at those indices (``old``: the features'
+    own joints, when the caller has them)."""
     import torch
 
     from .features import _tqrot, joints_from_features, recover_root_rot_pos
 
     f = np.asarray(features, dtype=np.float64)
-    old = joints_from_features(f)
+    old = joints_from_features(f) if old is None else old
     quat, _ = recover_root_rot_pos(torch.as_tensor(f))
     q = quat.numpy()
     world = joints[:, which] - np.stack([old[:, 0, 0], np.zeros(len(f)), old[:, 0, 2]], -1)[:, None]
@@ -84,12 +92,12 @@ def rigid_features(features: np.ndarray, lengths: str = "rig", method: str = "pr
     else:
         raise ValueError(f"lengths {lengths!r}: 'rig' or 'own'")
     if method == "project":
-        r = project_lengths(j, target)
+        r = project_lengths(j, target, exact=False)
         r[:, 0] = j[:, 0]  # (the pelvis is the features' root channel: kept)
         r = rigid_joints(r, target)
     elif method == "chain":
         r = rigid_joints(j, target)
     else:
         raise ValueError(f"method {method!r}: 'project' or 'chain'")
-    out = write_joints(f, r, list(range(1, NUM_JOINTS)))
+    out = write_joints(f, r, list(range(1, NUM_JOINTS)), old=j)
     return out.astype(np.asarray(features).dtype), joints_from_features(out)

@@ -94,7 +94,7 @@ class Sampler:
             if self.rigid:
                 f, j = rigid_features(f, "own")
             if self.foot_lock:
-                f, j = lock_features(f)
+                f, j = lock_features(f, joints=j)  # (j: the rigid pass's decode of f, or None)
             return f, j
 
         out = [one(f) for f in feats.detach().cpu().double().numpy()]
