@@ -1,12 +1,13 @@
-"""A rigid skeleton: generated joints re-posed on the data's own bone lengths, every bone keeping its direction.
+"""A rigid skeleton: every bone of a generated motion held at one length, the pose kept as close as it allows.
 
 The motion VAE decodes 22 joint positions per frame with nothing that holds a bone's length: a generated motion's
-bones stretch and shrink by millimetres from frame to frame (every clip of the data sets has the same, constant
-lengths: ``skeleton.DATA_RIG_BONE_LENGTHS``). ``rigid_joints`` walks the kinematic tree from the pelvis (which stays
-where it is) and puts each joint at its parent plus the generated bone's direction times the rig's length, so the
-lengths are exact by construction and the pose (every bone's direction) is the generated one. ``rigid_features``
-writes the result back into the 263-dim features (the joints' local positions and velocities, as the foot lock
-does: ``write_joints``), so the served features and joints agree and the judges see the change and nothing else.
+bones stretch and shrink by millimetres from frame to frame (every real clip's are constant; the data sets' rig:
+``skeleton.DATA_RIG_BONE_LENGTHS``). ``rigid_features`` takes each bone to a constant length -- the motion's own
+median (``"own"``, what the node serves) or the rig's -- by sharing each bone's length error between its two ends
+over the whole tree (``project_lengths``), then one exact pass from the pelvis (``rigid_joints``: each joint at its
+parent plus the bone's direction times its length; the pelvis, the features' root channel, stays), and writes the
+result back into the 263-dim features (the joints' local positions and velocities, as the foot lock does:
+``write_joints``), so the served features and joints agree and the judges see the change and nothing else.
 """
 from __future__ import annotations
 
@@ -76,7 +77,7 @@ def write_joints(features: np.ndarray, joints: np.ndarray, which: list[int], old
     return out
 
 
-def rigid_features(features: np.ndarray, lengths: str = "rig", method: str = "project") -> tuple[np.ndarray, np.ndarray]:
+def rigid_features(features: np.ndarray, lengths: str = "own", method: str = "project") -> tuple[np.ndarray, np.ndarray]:
     """Raw 263-dim features -> (features, joints) with constant bone lengths (see the module docstring): the data's
     rig (``lengths="rig"``) or the motion's own median length of each bone (``"own"``: only the frame-to-frame
     variation goes)."""
