@@ -37,8 +37,9 @@ def main(argv=None) -> int:
     ap.add_argument("--guidance", type=float, default=1.0)
     ap.add_argument("--steps", type=int, default=None, help="schedule length (default: the node's sampler's)")
     ap.add_argument("--sampler", choices=SAMPLER_NAMES, default="content",
-                    help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER); content-unlocked: without "
-                         "its foot lock; noise: the paper's DDIM from pure noise")
+                    help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER); content-unlocked: its content "
+                         "start as decoded (no rigid skeleton, foot lock or ramp near lambda 0); noise: the paper's DDIM "
+                         "from pure noise")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
