@@ -157,8 +157,13 @@ class GraphClient:
         return rfut.result().result
 
     def close(self) -> None:
+        """Stop spinning, take the node out of its executor, then destroy it (as ``trial.ClockWatcher.close``)."""
         self._stop.set()
-        self._spin.join(timeout=2.0)
+        self._spin.join(timeout=10.0)
+        if self._spin.is_alive():  # a callback still running: let the process exit take the node
+            return
+        self.ex.remove_node(self.node)
+        self.ex.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.ctx)
 

@@ -87,8 +87,14 @@ class ClockWatcher:
             self.ex.spin_once(timeout_sec=0.05)
 
     def close(self) -> None:
+        """Stop spinning, take the node out of its executor, then destroy it (destroying a node its executor still
+        held crashed the process once in rclpy's destroy_node on a loaded machine)."""
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        self._thread.join(timeout=10.0)
+        if self._thread.is_alive():  # a callback still running: let the process exit take the node
+            return
+        self.ex.remove_node(self.node)
+        self.ex.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self._rclpy.shutdown(context=self.ctx)
 
