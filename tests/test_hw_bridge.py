@@ -260,8 +260,9 @@ def test_a_corrupted_lowstate_is_refused(hw):
     with robot.lock:
         robot.corrupt_next = 25
     assert client.wait_until(lambda: robot.corrupt_next == 0, 5)
-    time.sleep(0.6)
-    assert int(robot.latest("crc_errors")) == 25, robot.diag[-1]
+    # every corrupted state counted (the count arrives with the bridge's next diagnostics: on a loaded machine one
+    # came 0.6 s after the last corrupted state with 24 of the 25)
+    assert client.wait_until(lambda: int(robot.latest("crc_errors")) == 25, 5), robot.diag[-1]
     assert robot.phase() == "POLICY" or robot.phase() == "HOLD", \
         f"a state with a wrong CRC was used: {robot.latest('last_fault')}"
 
