@@ -90,7 +90,7 @@ def served(shipped):
 
     index, actions, bundle, net, ck = shipped
     out = {}
-    raw = dataclasses.replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False)
+    raw = dataclasses.replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False, smooth=0.0)  # as decoded
     for name, sampler in (("locked", PRODUCT_SAMPLER), ("unlocked", raw)):
         gen = generate_set(bundle, index, actions, 1.0, None, sampler=sampler)
         out[name] = {**recognition_scores(net, ck, [x["features"] for x in gen], actions, None),
@@ -111,7 +111,11 @@ def test_the_served_motion_does_not_skate_and_keeps_its_style(served):
     assert s["locked"]["FSF"] <= 0.5 * real["FSF"]    # ...the served motion does not
     assert abs(s["locked"]["SRA"] - s["unlocked"]["SRA"]) <= 1 / N_ACTIONS  # the lock leaves the style alone
     assert abs(s["locked"]["CRA"] - s["unlocked"]["CRA"]) <= 1 / N_ACTIONS
-    assert s["locked"]["J_pos"] <= 1.6 * real["J_pos"]
+    # the served pose is low-passed (Sampler.smooth): the decoded motion's jerk is well above real clips' (measured
+    # 1.29x), the served one keeps less than half of that excess and stays within 1.2x
+    assert s["unlocked"]["J_pos"] > 1.15 * real["J_pos"]
+    assert s["locked"]["J_pos"] - real["J_pos"] < 0.5 * (s["unlocked"]["J_pos"] - real["J_pos"])
+    assert s["locked"]["J_pos"] <= 1.2 * real["J_pos"]
 
 
 def test_the_served_skeleton_is_rigid_and_its_features_say_so(served):

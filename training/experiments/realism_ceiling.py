@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
             r = vae.decode(vae.encode_mean(x.to(bundle.device)), x.shape[1])
         recon.append(bundle.stats.denormalize(r)[0].cpu().numpy().astype(np.float32))
     served_sampler = dataclasses.replace(PRODUCT_SAMPLER, ramp=0.0) if a.no_ramp else PRODUCT_SAMPLER
-    raw = dataclasses.replace(served_sampler, foot_lock=False, rigid=False)
+    raw = dataclasses.replace(served_sampler, foot_lock=False, rigid=False, smooth=0.0)  # as decoded
     sets = {"content": content, "oracle": oracle, "vae_reconstruction": recon}
     for lam in (0.0, 1.0):
         gen = generate_set(bundle, index, actions, lam, None, sampler=raw)

@@ -82,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         return float(np.linalg.norm((f[:, 4:67] - g[:, 4:67]).reshape(len(f), 21, 3), axis=-1).mean())
 
     content = [index.data(x.content).features[:x.frames].astype(np.float64) for x in actions]
-    gen = generate_set(bundle, index, actions, a.lam, None, sampler=replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False))
+    gen = generate_set(bundle, index, actions, a.lam, None, sampler=replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False,
+                                                                              smooth=0.0))
     raw = [g["features"][:-1].astype(np.float64) for g in gen]  # extraction drops the last frame
     again = [F.extract_features(g["joints"]) for g in gen]
     res = {"split": a.split, "actions": len(actions), "lambda": a.lam,

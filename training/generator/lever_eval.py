@@ -75,6 +75,8 @@ def main(argv=None) -> int:
     ap.add_argument("--reextract", action="store_true",
                     help="also FMD of features extracted again from the generated joints (re-posed on the canonical "
                          "skeleton; training.experiments.reextract_probe says why it differs)")
+    ap.add_argument("--smooth", type=float, default=None,
+                    help="with --served: the sampler's temporal low-pass (sigma in frames; default: the node's)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
@@ -111,13 +113,16 @@ def main(argv=None) -> int:
               f"{real_content_fmd_re:.0f}", flush=True)
     rows = []
     if a.served:
+        from dataclasses import replace as _replace
+
         from style_gen_node.pipeline import PRODUCT_SAMPLER
 
-        a.strength, a.rigid, a.foot_lock = [PRODUCT_SAMPLER.start], None, False
+        served = PRODUCT_SAMPLER if a.smooth is None else _replace(PRODUCT_SAMPLER, smooth=a.smooth)
+        a.strength, a.rigid, a.foot_lock = [served.start], None, False
     for strength, g in [(st, g) for st in a.strength for g in a.guidance]:
         if a.served:
-            gen = generate_set(bundle, index, actions, g, None, sampler=PRODUCT_SAMPLER)
-            strength = PRODUCT_SAMPLER.start_at(g)
+            gen = generate_set(bundle, index, actions, g, None, sampler=served)
+            strength = served.start_at(g)
         else:
             gen = generate_set(bundle, index, actions, g, a.steps, strength=strength)
         for x in gen:
@@ -156,7 +161,7 @@ def main(argv=None) -> int:
               + f" FSF {row['FSF']:.4f} A_pos {row['A_pos']:.3f} J_pos {row['J_pos']:.3f} contact "
                 f"{row['contact_fraction']:.2f} bone-length std {row['bone_length_std_mm']:.2f} mm (decoded "
                 f"{row['bone_length_std_mm_decoded']:.2f})", flush=True)
-    res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows, "foot_lock": a.foot_lock, "rigid": a.rigid, "served": a.served,
+    res = {"denoiser": str(den), "actions": len(actions), "split": a.split, "rows": rows, "foot_lock": a.foot_lock, "rigid": a.rigid, "served": a.served, "smooth": a.smooth,
            "real_content_fmd": real_content_fmd,
            "real_content_fmd_reextracted": real_content_fmd_re if a.reextract else None, "fmd_reference": a.fmd_reference,
            "meta": bundle.denoiser_meta if hasattr(bundle, "denoiser_meta") else {}, "wall_s": time.time() - t0}

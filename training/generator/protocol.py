@@ -46,7 +46,7 @@ def select_actions(index, n: int, seed: int = 0, min_frames: int = 60, max_frame
 
 
 #: --sampler choices of the evaluation scripts: "content" (the node's sampler), "content-unlocked" (its content start
-#: from 0.75 at every lambda, as decoded: no ramp near lambda 0, no rigid skeleton, no foot lock -- the denoiser's
+#: from 0.75 at every lambda, as decoded: no ramp near lambda 0, no smoothing, no rigid skeleton, no foot lock -- the denoiser's
 #: own motion), "noise" (the paper's sampler: DDIM from pure noise, weight lambda).
 SAMPLER_NAMES: tuple[str, ...] = ("content", "content-unlocked", "noise")
 
@@ -57,7 +57,8 @@ def sampler_of(name: str):
 
     from style_gen_node.pipeline import NOISE_SAMPLER, PRODUCT_SAMPLER
 
-    return {"content": PRODUCT_SAMPLER, "content-unlocked": replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False, ramp=0.0),
+    return {"content": PRODUCT_SAMPLER, "content-unlocked": replace(PRODUCT_SAMPLER, foot_lock=False, rigid=False, ramp=0.0,
+                                                                 smooth=0.0),
             "noise": NOISE_SAMPLER}[name]
 
 

@@ -3,8 +3,10 @@
     python -m training.generator.render_examples --styles proud exhausted --out docs/media
 
 For each style: the content is a test-split walk in the ``normal`` style, the exemplar a test-split clip of
-the target style (a walk where the test split has one) (neither was seen in training), the result the full model at lambda = 1 (seed 0). Writes
-``gen_<style>.mp4`` and a still ``gen_<style>.png`` (frames 0, 1/3, 2/3 of the clip stacked).
+the target style (a walk where the test split has one) (neither was seen in training), another real clip of the
+content's action in the target style where the data has one (the test split's, else validation's, else training's: what the
+result should look like), and the result as the node serves it at lambda = 1 (seed 0). Writes ``gen_<style>.mp4`` and
+a still ``gen_<style>.png`` (frames 0, 1/3, 2/3 of the clip stacked).
 
 ``--baselines``: ``compare_<style>.{mp4,png}`` instead, the same content and exemplar with the results of the full
 model, the Motion Puzzle-style baseline (the exemplar's part codes) and the MotionDiffuse-style baseline (the labels
@@ -56,6 +58,13 @@ def main(argv: list[str] | None = None) -> int:
                  j[0].numpy()]
         short = lambda k: k.replace("dataset-1_", "d1 ").replace("dataset-2_", "d2 ")  # noqa: E731
         titles = [f"content {short(content.key)}", f"exemplar {short(ex.key)}", f"result: {style}, λ={a.guidance:g}"]
+        oracle = next((c for split in ("test", "val", "train") for c in index.clips(split)
+                       if c.dataset == content.dataset and c.content == content.content and c.style == style
+                       and c.key != ex.key), None)
+        if oracle is not None and not a.baselines:
+            clips.insert(2, F.joints_from_features(index.data(oracle).features[:a.frames]))
+            split = next(sp for sp in ("test", "val", "train") if oracle in index.clips(sp))
+            titles.insert(2, f"real {content.content}, {style} ({split})")
         name = "gen"
         if a.baselines:
             from style_gen_node.baselines import MotionDiffuseBundle, MotionPuzzleBundle

@@ -65,6 +65,9 @@ class GenOptions:
                                "lambda 0, the content as it is (0: the same start at every lambda)", lo=0.0, hi=5.0)
     rigid_skeleton: bool = option(PRODUCT_SAMPLER.rigid, "hold every bone at one length (the motion's own median; "
                                   "bone-length variation 6-7 mm -> 0 at unchanged style, reports/evaluation/report.md)")
+    smoothing: float = option(PRODUCT_SAMPLER.smooth, "Gaussian low-pass of the pose over this many frames (sigma) "
+                              "before the rigid skeleton; jerk at lambda 1 1.49x -> 1.11x real at unchanged style "
+                              "(0: off; reports/evaluation/report.md)", lo=0.0, hi=5.0)
     queue_depth: int = option(100, "requests held while one is generated", lo=1, hi=10000)
     threads: int = option(1, "torch threads", lo=1, hi=256)
 
@@ -94,7 +97,7 @@ class StyleGenNode(Node):
         roots = [Path(r) for r in args.allowed_root] or [data_root(), repo_root()]
         sampler = Sampler(steps=args.default_steps, start=args.sampler_start, guidance_gain=args.guidance_gain,
                           foot_lock=args.foot_lock, rigid=args.rigid_skeleton,
-                          ramp=args.start_ramp)
+                          ramp=args.start_ramp, smooth=args.smoothing)
         cfg = ServiceConfig(allowed_roots=roots, max_intensity=args.max_intensity, max_steps=args.max_steps,
                             sampler=sampler)
         self.core = GeneratorService.from_model_dir(args.model_dir, cfg, args.denoiser, args.model)

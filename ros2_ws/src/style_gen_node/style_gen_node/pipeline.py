@@ -61,6 +61,12 @@ class Sampler:
     the length errors shared between both ends of each bone, written back into the features), before the lock: the
     decoder's bones vary by 6-7 mm within a motion (real clips: 0); on validation the rigid skeleton leaves SRA, CRA,
     FMD, FSF and J_pos within noise (reports/evaluation/report.md, the rigid skeleton's table).
+
+    ``smooth`` low-passes the pose channels over frames (``human_motion.smoothing``: a Gaussian of ``smooth`` frames;
+    the root channels, i.e. the path, and the contact labels as decoded), before the rigid skeleton: the decoded
+    motion's jerk is 1.5x real clips' at lambda 1, frame-to-frame noise the judges do not see; on validation sigma
+    0.7 takes J_pos at lambda 1 from 1.49x to 1.11x real (lambda 0: 0.97x) with SRA, CRA and FMD unchanged
+    (reports/evaluation/report.md, the pose smoothing's table).
     """
 
     steps: int = 10
@@ -70,6 +76,7 @@ class Sampler:
     rigid: bool = True
     start_min: float = 0.05      # the start at lambda 0 (0 < start_min <= start)
     ramp: float = 0.25           # lambda from which the start is ``start`` (0: no ramp)
+    smooth: float = 0.7          # Gaussian low-pass over frames (sigma, frames) before the rigid pass (0: off)
 
     def weight(self, lam: float) -> float:
         return float(self.guidance_gain * lam)
@@ -84,18 +91,22 @@ class Sampler:
     def finish(self, feats: torch.Tensor, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Decoded (B, T, 263) raw features and (B, T, 22, 3) joints -> what a request is served (rigid skeleton,
         foot lock)."""
-        if not (self.foot_lock or self.rigid):
+        if not (self.foot_lock or self.rigid or self.smooth > 0):
             return feats, joints
+        from human_motion.features import joints_from_features
         from human_motion.foot_lock import lock_features
         from human_motion.rigid import rigid_features
+        from human_motion.smoothing import smooth_features
 
         def one(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             j = None
+            if self.smooth > 0:
+                f = smooth_features(f, self.smooth)
             if self.rigid:
                 f, j = rigid_features(f, "own")
             if self.foot_lock:
                 f, j = lock_features(f, joints=j)  # (j: the rigid pass's decode of f, or None)
-            return f, j
+            return f, (joints_from_features(f) if j is None else j)
 
         out = [one(f) for f in feats.detach().cpu().double().numpy()]
         return (torch.as_tensor(np.stack([o[0] for o in out])).to(feats),
@@ -103,7 +114,7 @@ class Sampler:
 
 
 PRODUCT_SAMPLER = Sampler()
-NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0, foot_lock=False, rigid=False, ramp=0.0)  # the paper's: DDIM from pure noise, weight = lambda
+NOISE_SAMPLER = Sampler(steps=20, start=0.0, guidance_gain=1.0, foot_lock=False, rigid=False, ramp=0.0, smooth=0.0)  # the paper's: DDIM from pure noise, weight = lambda
 
 
 def default_model_dir() -> Path:
