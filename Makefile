@@ -7,7 +7,7 @@ PYTEST_ARGS ?=
 .PHONY: soak
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
-	train-content-experts distill-content evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts \
+	train-content-experts distill-content distill-anchor evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts \
 	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot
 
 help:
@@ -100,6 +100,16 @@ train-anchor-experts: references
 		--out models/tracker/anchor_experts/run && \
 		$(ANCHOR_TRAIN) --content-cluster gesture --init models/tracker/content_experts/gesture/checkpoint.pt \
 		--out models/tracker/anchor_experts/gesture
+
+# the deployed policy: DAgger from the anchor experts (walk, run) and the gesture content expert (no anchor: it reads the
+# student's observation without the anchor block) into one anchor-observing student, warm-started from the walk
+# anchor expert, on real + generated references; resumed from its checkpoint, ANCHOR_DISTILL_ITERS more iterations
+ANCHOR_DISTILL_ITERS ?= 2000
+distill-anchor: stylized-refs
+	@$(ENV) && python -m training.tracker.distill --experts models/tracker/anchor_experts \
+		--expert gesture=models/tracker/content_experts/gesture/policy.pt --refs .cache/references \
+		--split models/eval/split.json:train --extra-refs .cache/references_stylized \
+		--init models/tracker/anchor_experts/walk/policy.pt --out models/tracker/anchor_generalist --iters $(ANCHOR_DISTILL_ITERS)
 
 # no --contents: every feasible reference (the clusters cover every content the filter keeps)
 distill-content: stylized-refs

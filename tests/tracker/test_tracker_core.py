@@ -197,6 +197,42 @@ def test_dagger_distils_experts_into_a_student_and_resumes(tmp_path, ref):
         load_experts(tmp_path / "nothing")
 
 
+def test_dagger_student_observes_the_anchor_when_an_expert_does(tmp_path, ref):
+    """Anchor experts for the travelling clusters, one without the anchor for another: the student gets the anchor
+    layout, the anchor-less expert reads the student's observation without the anchor block (its own layout)."""
+    from training.tracker.clusters import assign_cluster
+    from training.tracker.distill import distill, load_experts, student_config
+
+    cluster = assign_cluster(ref)
+    anchor_expert = TrackerPolicy(PolicyConfig(anchor=True))
+    with torch.no_grad():
+        anchor_expert.mu.bias.fill_(0.3)
+    save_policy(tmp_path / "experts" / cluster / "policy.pt", anchor_expert)
+    plain = TrackerPolicy(PolicyConfig())
+    save_policy(tmp_path / "plain" / "policy.pt", plain)
+    experts = load_experts(tmp_path / "experts", [f"other={tmp_path / 'plain' / 'policy.pt'}"])
+    assert sorted(experts) == sorted([cluster, "other"])
+    cfg = student_config(experts)
+    assert cfg.anchor and cfg.obs_dim == PolicyConfig().obs_dim + cfg.anchor_dim
+    # the anchor block is the layout's last part: the plain expert's observation is the anchored one's prefix
+    bank = ReferenceBank([ref])
+    hist = ProprioHistory(2, cfg.history)
+    idx, t = np.zeros(2, dtype=np.int64), np.array([0.5, 1.0])
+    prev = bank.preview(idx, t)
+    anchored = assemble(hist, prev, cfg, bank.anchor(idx, t, np.zeros((2, 2)), np.zeros(2)))
+    np.testing.assert_array_equal(anchored[:, :PolicyConfig().obs_dim], assemble(hist, prev, PolicyConfig()))
+    out = tmp_path / "cd"
+    last = distill([ref], experts, out, iters=2, num_envs=8, steps=8, batch=64, updates=20, lr=3e-3,
+                   buffer=512, save_every=1, init=tmp_path / "plain" / "policy.pt", log=lambda *_: None)
+    assert last["iteration"] == 2
+    student, _ = load_policy(out / "policy.pt")
+    assert student.cfg.anchor and json.loads((out / "config.json").read_text())["anchor"] is True
+    with pytest.raises(ValueError, match="expected <cluster>=<path"):
+        load_experts(None, ["walk"])
+    with pytest.raises(ValueError, match="layout differs"):
+        student_config({"a": anchor_expert, "b": TrackerPolicy(PolicyConfig(history=2))})
+
+
 def test_expert_folder_evaluation_selects_the_expert_of_the_cluster(tmp_path, ref):
     import training.tracker.evaluate as TE
     from training.tracker.clusters import assign_cluster

@@ -22,6 +22,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,18 +32,40 @@ from training import distributed
 from training.tracker.clusters import cluster_for_experts
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.train import load_references, plot_panels, truncate_curves
-from tracker_node.policy import TrackerPolicy, load_policy, save_policy
+from tracker_node.policy import (PolicyConfig, TrackerPolicy, grow_state_dict, init_new_norm_dims,
+                                 load_policy, save_policy)
 from tracker_node.reference import ReferenceBank
 
 
-def load_experts(folder: Path) -> dict[str, TrackerPolicy]:
-    """``<folder>/<cluster>/policy.pt`` for each cluster that has one."""
-    experts = {}
-    for p in sorted(folder.glob("*/policy.pt")):
-        experts[p.parent.name], _ = load_policy(p)
-    if not experts:
+def load_experts(folder: Path | None, overrides: list[str] = ()) -> dict[str, TrackerPolicy]:
+    """``<folder>/<cluster>/policy.pt`` for each cluster that has one, then each ``cluster=path/policy.pt`` of
+    ``overrides`` (a cluster whose expert lives elsewhere, e.g. one trained without the anchor observation)."""
+    paths = {p.parent.name: p for p in sorted(folder.glob("*/policy.pt"))} if folder is not None else {}
+    for o in overrides:
+        name, sep, path = o.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"--expert {o!r}: expected <cluster>=<path to policy.pt>")
+        paths[name] = Path(path)
+    if not paths:
         raise FileNotFoundError(f"no expert policies under {folder} (expected <cluster>/policy.pt)")
+    experts = {}
+    for name, p in paths.items():
+        if not p.is_file():
+            raise FileNotFoundError(f"expert {name}: {p} does not exist")
+        experts[name], _ = load_policy(p)
     return experts
+
+
+def student_config(experts: dict[str, TrackerPolicy]) -> PolicyConfig:
+    """The student observes what the richest expert observes (the anchor block when any expert has it). Every
+    expert's observation must be a prefix of the student's (the anchor block is the layout's last part), so an
+    expert without the anchor reads the student's observation minus that block."""
+    cfgs = [e.cfg for e in experts.values()]
+    cfg = next((c for c in cfgs if c.anchor), cfgs[0])
+    for name, e in experts.items():
+        if replace(e.cfg, anchor=cfg.anchor) != cfg:
+            raise ValueError(f"expert {name}: its observation layout differs from the others' beyond the anchor block")
+    return cfg
 
 
 def plot(csv_path: Path, png: Path) -> None:
@@ -67,7 +90,8 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
     refs, clusters = [refs[i] for i in keep], [clusters[i] for i in keep]
     names = sorted(experts)
     ref_cluster = np.array([names.index(c) for c in clusters])
-    pcfg = next(iter(experts.values())).cfg
+    pcfg = student_config(experts)
+    expert_dims = {c: experts[c].cfg.obs_dim for c in names}
     bank = ReferenceBank(refs)
     env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=1, seed=seed + 1000 * d.rank, policy=pcfg))
     student = TrackerPolicy(pcfg)
@@ -85,13 +109,17 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         log(f"[distill] resumed from {ck_path} at iteration {it0}")
     elif init is not None:
         blob = torch.load(init, weights_only=True)
-        student.load_state_dict(blob["policy"] if "policy" in blob else blob["state_dict"])
+        grown = grow_state_dict(student, blob["policy"] if "policy" in blob else blob["state_dict"])
+        if grown:  # a warm start without the anchor block: its inputs start at zero weight, normalised from data
+            old_dim = pcfg.obs_dim - pcfg.anchor_dim
+            init_new_norm_dims(student, env.observe(), old_dim)
+            log(f"[distill] warm start grew {len(grown)} tensors: inputs {old_dim} -> {pcfg.obs_dim}")
         log(f"[distill] student warm start from {init}")
     distributed.broadcast_module(student)
     if d.is_main:
         (out / "config.json").write_text(json.dumps({"ranks": d.world,
         "experts": {c: int((ref_cluster == names.index(c)).sum()) for c in names}, "references": bank.names,
-        "num_envs": num_envs, "steps": steps, "init": str(init) if init else None, "beta0": beta0,
+        "anchor": pcfg.anchor, "num_envs": num_envs, "steps": steps, "init": str(init) if init else None, "beta0": beta0,
         "beta_decay": beta_decay, "buffer": buffer, "batch": batch, "updates": updates, "lr": lr, "seed": seed},
             indent=2))
     obs_dim = pcfg.obs_dim
@@ -125,7 +153,7 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
                 for k, c in enumerate(names):
                     ids = np.where(cl == k)[0]
                     if len(ids):
-                        a_e[ids] = experts[c].actor_mean(o[ids]).numpy()
+                        a_e[ids] = experts[c].actor_mean(o[ids, :expert_dims[c]]).numpy()
             idx = (head + np.arange(env.n)) % buffer
             buf_obs[idx], buf_act[idx] = obs, a_e
             head = (head + env.n) % buffer
@@ -167,7 +195,9 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="training.tracker.distill", description=__doc__.splitlines()[0])
-    ap.add_argument("--experts", type=Path, required=True, help="folder with <cluster>/policy.pt")
+    ap.add_argument("--experts", type=Path, default=None, help="folder with <cluster>/policy.pt")
+    ap.add_argument("--expert", action="append", default=[], metavar="CLUSTER=POLICY",
+                    help="one cluster's expert from elsewhere (repeatable; overrides --experts' one)")
     ap.add_argument("--refs", type=Path, nargs="+", required=True)
     ap.add_argument("--split", default=None)
     ap.add_argument("--contents", nargs="*", default=None)
@@ -190,7 +220,13 @@ def main(argv: list[str] | None = None) -> int:
     if not refs:
         print("[distill] no references", file=sys.stderr)
         return 2
-    experts = load_experts(a.experts)
+    if a.experts is None and not a.expert:
+        ap.error("give --experts FOLDER and/or --expert CLUSTER=POLICY")
+    try:
+        experts = load_experts(a.experts, a.expert)
+    except (OSError, ValueError) as e:
+        print(f"[distill] {e}", file=sys.stderr)
+        return 2
     print(f"[distill] {len(refs)} references, experts {sorted(experts)}")
     last = distill(refs, experts, a.out, a.iters, a.num_envs, a.steps, a.init, a.beta0, a.beta_decay, a.buffer,
                    lr=a.lr, seed=a.seed, save_every=a.save_every)

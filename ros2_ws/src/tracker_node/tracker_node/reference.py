@@ -64,6 +64,11 @@ class ReferenceBank:
             self.dq[i, n:] = 0.0
             self.v_b[i, n:] = 0.0
             self.w_b[i, n:] = 0.0
+        # what the preview and the anchor read, packed per frame, so that each is one gather and one interpolation
+        # (interpolation is per channel: the same values as sampling each field apart)
+        self.preview_table = np.concatenate([self.root_pos[..., 2:3], self.rpy[..., :2], self.v_b, self.w_b[..., 2:3],
+                                             self.q], axis=-1)
+        self.anchor_table = np.concatenate([self.root_pos[..., :2], self.rpy[..., 2:3]], axis=-1)
 
     def __len__(self) -> int:
         return len(self.refs)
@@ -75,7 +80,9 @@ class ReferenceBank:
 
     def sample(self, field: str, idx: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Linearly interpolated `field` of references `idx` at times `t` (same leading shape)."""
-        a = getattr(self, field)
+        return self._interp(getattr(self, field), idx, t)
+
+    def _interp(self, a: np.ndarray, idx: np.ndarray, t: np.ndarray) -> np.ndarray:
         i0, w = self._frac(t)
         lo, hi = a[idx, i0], a[idx, i0 + 1]
         w = w.reshape(w.shape + (1,) * (lo.ndim - w.ndim))
@@ -86,12 +93,7 @@ class ReferenceBank:
         offsets = np.linspace(PREVIEW_HORIZON_S / PREVIEW_INSTANTS, PREVIEW_HORIZON_S, PREVIEW_INSTANTS)
         tt = np.asarray(t)[:, None] + offsets[None, :]
         ii = np.repeat(np.asarray(idx)[:, None], PREVIEW_INSTANTS, axis=1)
-        h = self.sample("root_pos", ii, tt)[..., 2:3]
-        rp = self.sample("rpy", ii, tt)[..., :2]
-        v = self.sample("v_b", ii, tt)
-        yaw_rate = self.sample("w_b", ii, tt)[..., 2:3]
-        q = self.sample("q", ii, tt)
-        return np.concatenate([h, rp, v, yaw_rate, q], axis=-1)
+        return self._interp(self.preview_table, ii, tt)  # root height, roll, pitch, v_b, yaw rate, q
 
     def anchor(self, idx: np.ndarray, t: np.ndarray, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """(N, 11, 3) where the reference's pelvis is, and faces, from where the robot is and faces: for the instant
@@ -102,8 +104,9 @@ class ReferenceBank:
         offsets = np.linspace(0.0, PREVIEW_HORIZON_S, PREVIEW_INSTANTS + 1)
         tt = np.asarray(t)[:, None] + offsets[None, :]
         ii = np.repeat(np.asarray(idx)[:, None], PREVIEW_INSTANTS + 1, axis=1)
-        d = self.sample("root_pos", ii, tt)[..., :2] - np.asarray(xy)[:, None, :]
+        ref = self._interp(self.anchor_table, ii, tt)  # pelvis x, y, heading
+        d = ref[..., :2] - np.asarray(xy)[:, None, :]
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
-        dyaw = np.angle(np.exp(1j * (self.sample("rpy", ii, tt)[..., 2] - np.asarray(yaw)[:, None])))
+        dyaw = np.angle(np.exp(1j * (ref[..., 2] - np.asarray(yaw)[:, None])))
         return np.concatenate([np.clip(local, -ANCHOR_CLIP_M, ANCHOR_CLIP_M), dyaw[..., None]], -1)
