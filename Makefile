@@ -140,7 +140,7 @@ evaluate-tracker-table3: stylized-test-refs
 
 # the held-out test split of every content, per-content table; TRACKER_POLICY a policy.pt or an experts folder
 # (default: the deployed policy, styleg1_common.paths.DEPLOYED_TRACKER_POLICY)
-TRACKER_POLICY ?= models/tracker/content_generalist/policy.pt
+TRACKER_POLICY ?= models/tracker/anchor_generalist/policy.pt
 evaluate-tracker: references
 	@$(ENV) && python -m training.tracker.evaluate --policy $(TRACKER_POLICY) --refs .cache/references \
 		--split models/eval/split.json:test --rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval_contents.json

@@ -17,11 +17,13 @@ def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
-def test_leg_odometry_follows_a_pelvis_over_a_planted_foot_in_any_heading():
+@pytest.mark.parametrize("interval_stance", [False, True])
+def test_leg_odometry_follows_a_pelvis_over_a_planted_foot_in_any_heading(interval_stance):
     """A pelvis moving 1 cm per tick over a planted left foot (the right one 5 cm up, swinging): the estimate moves
-    the pelvis' way by the pelvis' distance, whatever the IMU's yaw, and starts where it is told."""
+    the pelvis' way by the pelvis' distance, whatever the IMU's yaw, and starts where it is told (either choice of
+    the stance point)."""
     for yaw in (0.0, 1.2, -2.5):
-        odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S)
+        odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, interval_stance=interval_stance)
         odo.reset([0], np.array([[2.0, -1.0, 0.78]]), [0.3])
         R = rot_z(yaw)
         heading = np.array([np.cos(yaw), np.sin(yaw), 0.0])
@@ -156,9 +158,10 @@ ANCHOR_WALKS = ("dataset-2_walk_active_006", "dataset-2_walk_active_009", "datas
 
 
 def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroed(shared_data):
-    """The shipped anchor walk expert on six held-out walks (retargeted here; no randomisation, no pushes): it
-    walks where the reference goes, and with its anchor block zeroed (it then believes it is on the path) it
-    drifts off. Measured: median |heading error of the displacement| 3.3 deg with the anchor, 17.1 deg zeroed."""
+    """The deployed policy (an anchor-observing DAgger student) on six held-out walks (retargeted here; no
+    randomisation, no pushes): it walks where the reference goes, and with its anchor block zeroed (it then believes
+    it is on the path) it
+    drifts off. Measured: median |heading error of the displacement| 3.1 deg with the anchor, 17.8 deg zeroed."""
     import json
     from pathlib import Path
 
@@ -171,8 +174,10 @@ def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroe
 
     test_split = json.loads(Path("models/eval/split.json").read_text())["splits"]["test"]
     sim = G1Sim(SimConfig(), RandomizationRanges())
-    ctl = TrackingController.from_checkpoint(Path("models/tracker/anchor_experts/walk/policy.pt"))
-    assert ctl.cfg.anchor, "the shipped anchor expert does not observe its anchor"
+    from styleg1_common.paths import deployed_tracker_policy
+
+    ctl = TrackingController.from_checkpoint(deployed_tracker_policy())
+    assert ctl.cfg.anchor, "the deployed policy does not observe its anchor"
     heading: dict[bool, list[float]] = {True: [], False: []}
     for key in ANCHOR_WALKS:
         assert key in test_split
@@ -188,3 +193,13 @@ def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroe
           f"({[round(h, 1) for h in heading[True]]} / {[round(h, 1) for h in heading[False]]})")
     assert with_anchor <= 8.0
     assert zeroed >= 2.0 * with_anchor + 5.0
+    # an external pose source (motion capture) in place of the estimate: the anchor then reads the true pelvis
+    ctl.observe_anchor = True
+    ests = {}
+    for pose in ("estimate", "truth"):
+        r = run_rollout(sim, ctl, ref, seed=0, cfg=RolloutConfig(randomize=False, push_velocity=0.0, pose=pose))
+        assert r["success"], (pose, r["reason"])
+        ests[pose] = r["estimate_error_m"]
+    assert ests["truth"] < 0.02 < ests["estimate"], ests
+    with pytest.raises(ValueError, match="pose must be"):
+        run_rollout(sim, ctl, ref, seed=0, cfg=RolloutConfig(pose="gps"))

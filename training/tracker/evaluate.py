@@ -17,6 +17,10 @@ tracked by the expert of its cluster (`training.tracker.clusters`), i.e. with or
 ``--training-physics`` swaps in the training model (200 Hz, box feet), to measure what limits success:
 
     python -m training.tracker.evaluate ... --without latency sensor-noise
+
+``--pose truth`` feeds an anchor-observing policy the simulator's true pelvis pose instead of the robot's
+leg-odometry estimate (what a motion-capture or external odometry source gives a G1): the path figures then measure
+the policy alone, and their difference from ``--pose estimate`` what the estimator costs.
 """
 from __future__ import annotations
 
@@ -52,7 +56,7 @@ _DROPS: dict[str, dict] = {
 WITHOUT_CHOICES = ("pushes", "randomization", *_DROPS)
 
 
-def conditions(without: list[str] | tuple[str, ...] = (), training_physics: bool = False):
+def conditions(without: list[str] | tuple[str, ...] = (), training_physics: bool = False, pose: str = "estimate"):
     """(EvalConfig, SimConfig, RandomizationRanges) for an evaluation with parts of the perturbation removed."""
     from g1_robot.model import ModelConfig
     from g1_sim_bridge.randomization import RandomizationRanges
@@ -62,7 +66,7 @@ def conditions(without: list[str] | tuple[str, ...] = (), training_physics: bool
     if bad:
         raise ValueError(f"unknown --without {bad}; choose from {WITHOUT_CHOICES}")
     cfg = EvalConfig(push_velocity=0.0 if "pushes" in without else EvalConfig.push_velocity,
-                     randomize="randomization" not in without)
+                     randomize="randomization" not in without, pose=pose)
     ranges = RandomizationRanges()
     for w in without:
         ranges = replace(ranges, **_DROPS.get(w, {}))
@@ -178,8 +182,8 @@ def content_table(per: dict[str, dict]) -> str:
 
 
 def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int = 2, seed: int = 0,
-             without: list[str] | tuple[str, ...] = (), training_physics: bool = False) -> dict:
-    cfg, sim_cfg, ranges = conditions(without, training_physics)
+             without: list[str] | tuple[str, ...] = (), training_physics: bool = False, pose: str = "estimate") -> dict:
+    cfg, sim_cfg, ranges = conditions(without, training_physics, pose)
     jobs = [(str(r), seed + 1000 * i + k, cfg) for i, r in enumerate(refs) for k in range(rollouts)]
     t0 = time.monotonic()
     ctx = mp.get_context("spawn")
@@ -199,7 +203,7 @@ def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int 
     return {"sim_success_rate": sr, "tracking_error": err, "rollouts": len(results), "references": len(refs),
             "reasons": reasons, "per_content": per_content(results), "path": overall_path(results), "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
             "policy_sha": policy_fingerprint(policy), "without": list(without),
-            "training_physics": training_physics, "results": results}
+            "training_physics": training_physics, "pose": pose, "results": results}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -217,6 +221,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--without", nargs="*", default=[], choices=WITHOUT_CHOICES,
                     help="remove pushes, all randomisation, or one randomisation group (diagnosis)")
     ap.add_argument("--training-physics", action="store_true", help="200 Hz box-foot training model instead of 1 kHz")
+    ap.add_argument("--pose", choices=("estimate", "truth"), default="estimate",
+                    help="the anchor's pose: the robot's leg-odometry estimate, or the simulator's truth (as motion "
+                         "capture would give it; diagnosis of what the estimator costs)")
     args = ap.parse_args(argv)
     from training.tracker.train import clip_content
 
@@ -238,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
         print("[evaluate] no references")
         return 2
     out = evaluate(args.policy, files, args.rollouts, args.workers, without=args.without,
-                   training_physics=args.training_physics)
+                   training_physics=args.training_physics, pose=args.pose)
     print(f"sim_success_rate: {out['sim_success_rate']:.4f} ({out['rollouts']} rollouts on {out['references']} references)")
     print(f"tracking_error: {out['tracking_error']:.4f} (mean normalised joint deviation)")
     print(f"reasons: {out['reasons']}")

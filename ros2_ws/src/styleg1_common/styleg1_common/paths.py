@@ -19,7 +19,7 @@ def repo_root() -> Path:
 
 # The tracking policy the graph deploys (tracker_node's default, auto lambda's predictor, the evaluations): one
 # place, so that shipping a better policy is a one-line change.
-DEPLOYED_TRACKER_POLICY = "models/tracker/content_generalist/policy.pt"
+DEPLOYED_TRACKER_POLICY = "models/tracker/anchor_generalist/policy.pt"
 
 
 # The style and content judges (SRA / CRA / FMD): judge 1, the temporal-conv evaluation network; judge 2, a GRU

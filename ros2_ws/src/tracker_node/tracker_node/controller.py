@@ -87,6 +87,9 @@ class TrackingController:
         self.odometry = LegOdometry(1, control_dt=self.cfg.control_dt)
         # diagnosis only: False feeds an anchor-observing policy a zero path error (it then believes it is on the path)
         self.observe_anchor = True
+        # an external pose source (motion capture, external odometry): a callable giving the pelvis (x, y) and yaw in
+        # the trial's frame, which then replaces the leg-odometry estimate (None: the estimate)
+        self.external_pose = None
 
     @staticmethod
     def from_checkpoint(path: Path | None) -> "TrackingController":
@@ -199,6 +202,9 @@ class TrackingController:
         self.last_q = q.copy()
         self.odometry.update(self.kinematics.points_in_base(q)[None], quat_wxyz[None],
                              acc=None if acc is None else np.asarray(acc, dtype=np.float64)[None])
+        if self.external_pose is not None:
+            xy, yaw = self.external_pose()
+            self.odometry.pos[0, :2], self.odometry.yaw[0] = xy, yaw
         q_ref_now = self.bank.sample("q", np.array([0]), np.array([tr]))[0]
         self.errors.append(normalised_joint_error(q, q_ref_now))
         err = float(np.mean(self.errors))

@@ -16,6 +16,11 @@ reference's frame, so they are estimated the way a legged robot without external
   contact);
 - **heading from the IMU** (its yaw, offset at the start so that the estimate begins at the reference's pose).
 
+``interval_stance`` (off; what the policies were trained with) takes as the stance point the one that was low at
+both ends of each control period rather than at its end, so that a foot that lands within the period does not lend
+its swing to the step: measured with ``training.experiments.odometry_scale``, the estimate's share of the true
+displacement on training walks goes 0.80 -> 0.84.
+
 Drift comes from foot slip, from the soft stance choice during toe-off and flight phases (runs), and from sensor
 noise; it is the estimator's error, measured (``training.tracker.evaluate`` reports it) and trained with (the
 training environment runs this same filter on its simulated sensors), so the simulation's figures are what a robot
@@ -73,8 +78,9 @@ class LegOdometry:
     """Pelvis position (x, y, z) and heading from leg kinematics and the IMU, for N robots."""
 
     def __init__(self, n: int = 1, stance_sigma_m: float = 0.003, control_dt: float = 0.02,
-                 flight_g: tuple[float, float] = (0.25, 0.65)):
+                 flight_g: tuple[float, float] = (0.25, 0.65), interval_stance: bool = False):
         self.n, self.sigma, self.dt, self.flight_g = n, stance_sigma_m, control_dt, flight_g
+        self.interval_stance = interval_stance
         self.pos = np.zeros((n, 3))
         self.vel = np.zeros((n, 3))          # world-frame pelvis velocity of the last update (m/s)
         self.yaw_offset = np.zeros(n)
@@ -117,6 +123,12 @@ class LegOdometry:
         z = feet_w[..., 2]
         e = np.exp((z.min(-1, keepdims=True) - z) / self.sigma)
         w = e / e.sum(-1, keepdims=True)
+        if self.interval_stance:  # the point that stood over the whole period: low at both of its ends
+            zi = np.maximum(z, self.prev_feet[ids][..., 2])
+            ei = np.exp((zi.min(-1, keepdims=True) - zi) / self.sigma)
+            wi = ei / ei.sum(-1, keepdims=True)
+        else:
+            wi = w
         imu_yaw = yaw_from_wxyz(quat_wxyz)
         new = self.fresh[ids]
         if new.any():
@@ -126,7 +138,7 @@ class LegOdometry:
             # the stance point is on the floor: the height of the pelvis above it at the start calibrates z
             self.z_offset[fi] = self.start_pose[fi, 2] + np.sum(w[new] * z[new], -1)
         d = feet_w - self.prev_feet[ids]
-        sx, sy = -np.sum(w * d[..., 0], -1), -np.sum(w * d[..., 1], -1)
+        sx, sy = -np.sum(wi * d[..., 0], -1), -np.sum(wi * d[..., 1], -1)
         # from the IMU's world frame into the estimate's (the start pose's): rotate by the yaw offset
         c, sn = np.cos(self.yaw_offset[ids]), np.sin(self.yaw_offset[ids])
         step = np.stack([c * sx - sn * sy, sn * sx + c * sy], -1)

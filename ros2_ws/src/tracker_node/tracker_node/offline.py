@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from g1_robot import CONTROL_PERIOD_S
+from styleg1_common.geometry import yaw_from_wxyz
 from styleg1_common.path import path_following
 
 
@@ -25,6 +26,10 @@ class RolloutConfig:
     push_interval_s: tuple[float, float] = (1.0, 3.0)
     push_velocity: float = 0.3      # m/s, horizontal velocity push (evaluation: milder than training)
     randomize: bool = True
+    # where the anchor observation's pose comes from: "estimate" (the robot's leg odometry + IMU, as deployed on a G1
+    # without external odometry) or "truth" (the simulator's pelvis pose, as a motion-capture or external odometry
+    # source would give it: what a perfect estimator would buy)
+    pose: str = "estimate"
 
 
 def reset_like_the_bridge(sim, ref, frame: int) -> None:
@@ -38,6 +43,10 @@ def reset_like_the_bridge(sim, ref, frame: int) -> None:
 def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig(), record: bool = False) -> dict:
     """One seeded rollout of controller ``ctl`` on ``ref`` in ``sim`` (a ``g1_sim_bridge.sim.G1Sim``)."""
     rng = np.random.default_rng(seed)
+    if cfg.pose not in ("estimate", "truth"):
+        raise ValueError(f"pose must be 'estimate' or 'truth', got {cfg.pose!r}")
+    ctl.external_pose = (lambda: (sim.data.qpos[0:2].copy(), float(yaw_from_wxyz(sim.data.qpos[3:7])))) \
+        if cfg.pose == "truth" else None
     if cfg.randomize:
         sim.randomize(seed)
     else:
