@@ -160,8 +160,8 @@ ANCHOR_WALKS = ("dataset-2_walk_active_006", "dataset-2_walk_active_009", "datas
 def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroed(shared_data):
     """The deployed policy (an anchor-observing DAgger student) on six held-out walks (retargeted here; no
     randomisation, no pushes): it walks where the reference goes, and with its anchor block zeroed (it then believes
-    it is on the path) it
-    drifts off. Measured: median |heading error of the displacement| 3.1 deg with the anchor, 17.8 deg zeroed."""
+    it is on the path) it drifts off. Measured: median |heading error of the displacement| 3.1 deg with the anchor,
+    17.8 deg zeroed. Fed the true pose instead of its estimate (motion capture), its estimate error is nil."""
     import json
     from pathlib import Path
 
