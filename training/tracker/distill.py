@@ -32,8 +32,7 @@ from training import distributed
 from training.tracker.clusters import cluster_for_experts
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.train import load_references, plot_panels, truncate_curves
-from tracker_node.policy import (PolicyConfig, TrackerPolicy, grow_state_dict, init_new_norm_dims,
-                                 load_policy, save_policy)
+from tracker_node.policy import PolicyConfig, TrackerPolicy, load_policy, save_policy, warm_start
 from tracker_node.reference import ReferenceBank
 
 
@@ -109,11 +108,10 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         log(f"[distill] resumed from {ck_path} at iteration {it0}")
     elif init is not None:
         blob = torch.load(init, weights_only=True)
-        grown = grow_state_dict(student, blob["policy"] if "policy" in blob else blob["state_dict"])
-        if grown:  # a warm start without the anchor block: its inputs start at zero weight, normalised from data
-            old_dim = pcfg.obs_dim - pcfg.anchor_dim
-            init_new_norm_dims(student, env.observe(), old_dim)
-            log(f"[distill] warm start grew {len(grown)} tensors: inputs {old_dim} -> {pcfg.obs_dim}")
+        # a warm start without the anchor block: its inputs start at zero weight, normalised from data
+        old_dim = warm_start(student, blob["policy"] if "policy" in blob else blob["state_dict"], env.observe)
+        if old_dim is not None:
+            log(f"[distill] warm start grew its inputs {old_dim} -> {pcfg.obs_dim}")
         log(f"[distill] student warm start from {init}")
     distributed.broadcast_module(student)
     if d.is_main:

@@ -24,7 +24,7 @@ import torch
 from training import distributed
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.ppo import PPO, PPOConfig
-from tracker_node.policy import PolicyConfig, TrackerPolicy, grow_state_dict, init_new_norm_dims, save_policy
+from tracker_node.policy import PolicyConfig, TrackerPolicy, save_policy, warm_start
 from training.tracker.rewards import RewardWeights
 from g1_robot.reference import G1Reference
 from tracker_node.reference import ReferenceBank
@@ -163,13 +163,11 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         # warm start (an expert or a variant fine-tuned from another run's policy): weights, normaliser and
         # that run's adaptive learning rate; iterations and samples count from zero in this run
         blob = torch.load(init, map_location=device, weights_only=True)
-        grown = grow_state_dict(policy, blob["policy"] if "policy" in blob else blob["state_dict"])
-        if grown:
-            # new inputs (the anchor block): zero weights, so the policy starts as the one it came from; their
-            # normalisation from the first observations
-            old_dim = int(blob.get("policy", blob.get("state_dict"))["norm.mean"].shape[0])
-            init_new_norm_dims(policy, env.observe(), old_dim)
-            log(f"[tracker] warm start grew {len(grown)} tensors: inputs {old_dim} -> {policy_cfg.obs_dim}")
+        # new inputs (the anchor block): zero weights, so the policy starts as the one it came from; their
+        # normalisation from the first observations
+        old_dim = warm_start(policy, blob["policy"] if "policy" in blob else blob["state_dict"], env.observe)
+        if old_dim is not None:
+            log(f"[tracker] warm start grew its inputs {old_dim} -> {policy_cfg.obs_dim}")
         ppo.lr = float(blob.get("lr", 1e-4))
         for g in ppo.opt.param_groups:
             g["lr"] = ppo.lr

@@ -244,6 +244,18 @@ def grow_state_dict(policy: TrackerPolicy, old: dict) -> list[str]:
     return grown
 
 
+def warm_start(policy: TrackerPolicy, state_dict: dict, observe) -> int | None:
+    """Load ``state_dict`` into ``policy``, growing its inputs where the policy observes more (``grow_state_dict``);
+    when it grew, the new inputs' normalisation comes from ``observe()`` (a batch of observations). Returns the old
+    input width when the inputs grew, else None."""
+    grown = grow_state_dict(policy, state_dict)
+    if not grown:
+        return None
+    old_dim = int(state_dict["norm.mean"].shape[0])
+    init_new_norm_dims(policy, observe(), old_dim)
+    return old_dim
+
+
 @torch.no_grad()
 def init_new_norm_dims(policy: TrackerPolicy, obs: np.ndarray, first: int) -> None:
     """Set the normaliser's dimensions ``first:`` from a batch of observations (the grown inputs' statistics; the
