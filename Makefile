@@ -8,7 +8,7 @@ PYTEST_ARGS ?=
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
 	train-content-experts distill-content distill-anchor evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts \
-	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot
+	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot velocity-estimator
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -110,6 +110,21 @@ distill-anchor: stylized-refs
 		--expert gesture=models/tracker/content_experts/gesture/policy.pt --refs .cache/references \
 		--split models/eval/split.json:train --extra-refs .cache/references_stylized \
 		--init models/tracker/anchor_experts/walk/policy.pt --out models/tracker/anchor_generalist --iters $(ANCHOR_DISTILL_ITERS)
+
+# the state estimate's learned slip correction (models/tracker/velocity_estimator): rollouts of the deployed policy
+# steered by the true pose, the travelling clusters and the gestures apart, on the train / val / test split (2 / 1 / 1
+# seeds per reference), then the regression and its open-loop evaluation on the test rollouts
+VELOCITY = python -m training.tracker.velocity_estimator
+VELOCITY_RUNS := runs/velocity
+velocity-estimator: references
+	@$(ENV) && for c in "walk run:" "gesture:_gesture"; do cl=$${c%%:*}; sfx=$${c##*:}; \
+		$(VELOCITY) collect --clusters $$cl --split models/eval/split.json:train --rollouts 2 --out $(VELOCITY_RUNS)/train$$sfx.npz && \
+		$(VELOCITY) collect --clusters $$cl --split models/eval/split.json:val --out $(VELOCITY_RUNS)/val$$sfx.npz && \
+		$(VELOCITY) collect --clusters $$cl --split models/eval/split.json:test --seed 7 --out $(VELOCITY_RUNS)/test$$sfx.npz \
+		|| exit 1; done && \
+		$(VELOCITY) train --data $(VELOCITY_RUNS)/train.npz $(VELOCITY_RUNS)/train_gesture.npz \
+			--val $(VELOCITY_RUNS)/val.npz $(VELOCITY_RUNS)/val_gesture.npz --out models/tracker/velocity_estimator/velocity.pt && \
+		$(VELOCITY) evaluate --data $(VELOCITY_RUNS)/test.npz $(VELOCITY_RUNS)/test_gesture.npz --out $(VELOCITY_RUNS)/evaluation.json
 
 # no --contents: every feasible reference (the clusters cover every content the filter keeps)
 distill-content: stylized-refs

@@ -13,8 +13,37 @@ from tracker_node.policy import TrackerPolicy
 from tracker_node.reference import ReferenceBank
 
 
+def control_tick_us(estimator: str, ticks: int = 300) -> float:
+    """Median wall time of one deployed control tick (`TrackingController.step`: the pose estimate, the observation,
+    the policy) on the simulated G1's sensed state, one thread."""
+    from g1_sim_bridge.sim import G1Sim
+    from styleg1_common.paths import deployed_tracker_policy
+    from tracker_node.controller import TrackingController
+
+    sim = G1Sim()
+    ref = synthetic_reference(8.0)
+    ctl = TrackingController.from_checkpoint(deployed_tracker_policy(), estimator)
+    sim.reset(ref.root_position[0], ref.frame_pose(0).root_quat_wxyz, ref.joint_positions[0], place_on_ground=True)
+    ctl.start(ref, sim.sim_time)
+    times = []
+    for _ in range(ticks):
+        st = sim.state()
+        t0 = time.perf_counter()
+        res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, acc=st.imu_acc)
+        times.append(time.perf_counter() - t0)
+        if res.done:
+            break
+        sim.set_targets(res.command.positions, kp=res.command.kp, kd=res.command.kd)
+        sim.advance(ctl.cfg.control_dt)
+    return float(np.median(times) * 1e6)
+
+
 def run(num_envs: int = 192, steps: int = 48, rounds: int = 3) -> list[tuple[str, float, str]]:
     torch.set_num_threads(1)
+    ticks = [("tracker_control_tick_us", control_tick_us("learned"), "us per 50 Hz control tick (deployed: policy + "
+              "leg odometry with the learned slip correction; median, one thread)"),
+             ("tracker_control_tick_us_kinematic", control_tick_us("kinematic"), "us per control tick with leg "
+              "odometry alone")]
     bank = ReferenceBank([synthetic_reference(6.0)])
     n = num_envs * steps
     # the training model (sparse constraint Jacobian) against the dense one it replaced, interleaved
@@ -58,7 +87,7 @@ def run(num_envs: int = 192, steps: int = 48, rounds: int = 3) -> list[tuple[str
     ppo.update(batch)
     t_upd = time.perf_counter() - t0
     total = t_collect
-    return [
+    return ticks + [
         ("train_env_steps_per_s", n / t_collect, f"env-steps/s (PPO collection, {num_envs} envs, 2 physics threads, "
          f"median of {rounds})"),
         ("train_env_steps_per_s_dense_jacobian", float(np.median(rates["auto"])),

@@ -14,6 +14,7 @@ g1_sim_bridge:
 tracker_node:
   ros__parameters:
     controller: auto
+    estimator: learned    # kinematic: leg odometry + IMU without the learned slip correction
     idle_hold: true
     stale_periods: 3
     stale_abort_s: 5.0

@@ -17,13 +17,11 @@ def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
-@pytest.mark.parametrize("interval_stance", [False, True])
-def test_leg_odometry_follows_a_pelvis_over_a_planted_foot_in_any_heading(interval_stance):
+def test_leg_odometry_follows_a_pelvis_over_a_planted_foot_in_any_heading():
     """A pelvis moving 1 cm per tick over a planted left foot (the right one 5 cm up, swinging): the estimate moves
-    the pelvis' way by the pelvis' distance, whatever the IMU's yaw, and starts where it is told (either choice of
-    the stance point)."""
+    the pelvis' way by the pelvis' distance, whatever the IMU's yaw, and starts where it is told."""
     for yaw in (0.0, 1.2, -2.5):
-        odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, interval_stance=interval_stance)
+        odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S)
         odo.reset([0], np.array([[2.0, -1.0, 0.78]]), [0.3])
         R = rot_z(yaw)
         heading = np.array([np.cos(yaw), np.sin(yaw), 0.0])
@@ -160,8 +158,9 @@ ANCHOR_WALKS = ("dataset-2_walk_active_006", "dataset-2_walk_active_009", "datas
 def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroed(shared_data):
     """The deployed policy (an anchor-observing DAgger student) on six held-out walks (retargeted here; no
     randomisation, no pushes): it walks where the reference goes, and with its anchor block zeroed (it then believes
-    it is on the path) it drifts off. Measured: median |heading error of the displacement| 3.1 deg with the anchor,
-    17.8 deg zeroed. Fed the true pose instead of its estimate (motion capture), its estimate error is nil."""
+    it is on the path) it drifts off. Measured (the deployed estimate, learned slip correction): median |heading
+    error of the displacement| 1.2 deg with the anchor, 17.8 deg zeroed. Fed the true pose instead of its estimate
+    (motion capture), its estimate error is nil."""
     import json
     from pathlib import Path
 

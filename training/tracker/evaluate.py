@@ -20,7 +20,9 @@ tracked by the expert of its cluster (`training.tracker.clusters`), i.e. with or
 
 ``--pose truth`` feeds an anchor-observing policy the simulator's true pelvis pose instead of the robot's
 leg-odometry estimate (what a motion-capture or external odometry source gives a G1): the path figures then measure
-the policy alone, and their difference from ``--pose estimate`` what the estimator costs.
+the policy alone, and their difference from ``--pose estimate`` what the estimator costs. ``--estimator`` picks the
+estimate: ``learned`` (default, as deployed: leg odometry with the learned slip correction,
+``tracker_node.estimator.VelocityModel``), ``kinematic`` (leg odometry alone) or a velocity model's path.
 """
 from __future__ import annotations
 
@@ -74,7 +76,7 @@ def conditions(without: list[str] | tuple[str, ...] = (), training_physics: bool
     return cfg, SimConfig(model=model), ranges
 
 
-def _init_worker(policy_path: str | None, sim_cfg=None, ranges=None) -> None:
+def _init_worker(policy_path: str | None, sim_cfg=None, ranges=None, estimator: str = "learned") -> None:
     import torch
 
     from g1_sim_bridge.randomization import RandomizationRanges
@@ -84,13 +86,14 @@ def _init_worker(policy_path: str | None, sim_cfg=None, ranges=None) -> None:
     torch.set_num_threads(1)
     _WORKER["sim"] = G1Sim(sim_cfg or SimConfig(), ranges or RandomizationRanges())
     if policy_path and Path(policy_path).is_dir():
-        _WORKER["experts"] = {p.parent.name: TrackingController.from_checkpoint(p)
+        _WORKER["experts"] = {p.parent.name: TrackingController.from_checkpoint(p, estimator)
                               for p in sorted(Path(policy_path).glob("*/policy.pt"))}
         if not _WORKER["experts"]:
             raise FileNotFoundError(f"{policy_path}: no <cluster>/policy.pt")
     else:
         _WORKER.pop("experts", None)
-        _WORKER["controller"] = TrackingController.from_checkpoint(Path(policy_path) if policy_path else None)
+        _WORKER["controller"] = TrackingController.from_checkpoint(Path(policy_path) if policy_path else None,
+                                                                   estimator)
 
 
 # a cluster without an expert (the data has no circle walks) is tracked by the nearest one
@@ -182,13 +185,14 @@ def content_table(per: dict[str, dict]) -> str:
 
 
 def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int = 2, seed: int = 0,
-             without: list[str] | tuple[str, ...] = (), training_physics: bool = False, pose: str = "estimate") -> dict:
+             without: list[str] | tuple[str, ...] = (), training_physics: bool = False, pose: str = "estimate",
+             estimator: str = "learned") -> dict:
     cfg, sim_cfg, ranges = conditions(without, training_physics, pose)
     jobs = [(str(r), seed + 1000 * i + k, cfg) for i, r in enumerate(refs) for k in range(rollouts)]
     t0 = time.monotonic()
     ctx = mp.get_context("spawn")
     with ctx.Pool(workers, initializer=_init_worker,
-                  initargs=(str(policy) if policy else None, sim_cfg, ranges)) as pool:
+                  initargs=(str(policy) if policy else None, sim_cfg, ranges, str(estimator))) as pool:
         results = []
         for i, r in enumerate(pool.imap_unordered(_run, jobs, chunksize=2)):
             results.append(r)
@@ -203,11 +207,30 @@ def evaluate(policy: Path | None, refs: list[Path], rollouts: int, workers: int 
     return {"sim_success_rate": sr, "tracking_error": err, "rollouts": len(results), "references": len(refs),
             "reasons": reasons, "per_content": per_content(results), "path": overall_path(results), "wall_s": time.monotonic() - t0, "policy": str(policy) if policy else "pd-playback",
             "policy_sha": policy_fingerprint(policy), "without": list(without),
-            "training_physics": training_physics, "pose": pose, "results": results}
+            "training_physics": training_physics, "pose": pose, "estimator": str(estimator), "results": results}
+
+
+def select_references(refs: list[Path], split: str | None = None, contents: list[str] | None = None,
+                      max_refs: int = 0) -> list[Path]:
+    """The feasible reference files under ``refs`` (folders or files), in ``split`` ("split.json:name") and of
+    ``contents`` when given, the first ``max_refs`` (0: all)."""
+    from g1_robot.reference import G1Reference
+    from training.tracker.train import clip_content
+
+    files: list[Path] = []
+    for p in refs:
+        files += sorted(Path(p).rglob("*.npz")) if Path(p).is_dir() else [Path(p)]
+    if split:
+        sp, _, name = split.rpartition(":")
+        allowed = set(json.loads(Path(sp).read_text())["splits"][name])
+        files = [f for f in files if f.stem in allowed]
+    if contents:
+        files = [f for f in files if clip_content(f.stem) in contents]
+    files = [f for f in files if G1Reference.stored_feasibility(f)[0]]
+    return files[:max_refs] if max_refs else files
 
 
 def main(argv: list[str] | None = None) -> int:
-    from training.tracker.train import load_references  # noqa: F401  (filters shared with training)
 
     ap = argparse.ArgumentParser(prog="training.tracker.evaluate", description=__doc__.splitlines()[0])
     ap.add_argument("--policy", type=Path, default=None, help="checkpoint; omit for the PD-playback baseline")
@@ -224,28 +247,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pose", choices=("estimate", "truth"), default="estimate",
                     help="the anchor's pose: the robot's leg-odometry estimate, or the simulator's truth (as motion "
                          "capture would give it; diagnosis of what the estimator costs)")
+    ap.add_argument("--estimator", default="learned",
+                    help="the state estimate: learned (leg odometry with the deployed velocity model), kinematic "
+                         "(leg odometry alone) or a velocity model's path")
     args = ap.parse_args(argv)
-    from training.tracker.train import clip_content
-
-    files: list[Path] = []
-    for p in args.refs:
-        files += sorted(p.rglob("*.npz")) if p.is_dir() else [p]
-    if args.split:
-        sp, _, name = args.split.rpartition(":")
-        allowed = set(json.loads(Path(sp).read_text())["splits"][name])
-        files = [f for f in files if f.stem in allowed]
-    if args.contents:
-        files = [f for f in files if clip_content(f.stem) in args.contents]
-    from g1_robot.reference import G1Reference
-
-    files = [f for f in files if G1Reference.stored_feasibility(f)[0]]
-    if args.max_refs:
-        files = files[:args.max_refs]
+    files = select_references(args.refs, args.split, args.contents, args.max_refs)
     if not files:
         print("[evaluate] no references")
         return 2
     out = evaluate(args.policy, files, args.rollouts, args.workers, without=args.without,
-                   training_physics=args.training_physics, pose=args.pose)
+                   training_physics=args.training_physics, pose=args.pose, estimator=args.estimator)
     print(f"sim_success_rate: {out['sim_success_rate']:.4f} ({out['rollouts']} rollouts on {out['references']} references)")
     print(f"tracking_error: {out['tracking_error']:.4f} (mean normalised joint deviation)")
     print(f"reasons: {out['reasons']}")

@@ -21,6 +21,9 @@ def repo_root() -> Path:
 # place, so that shipping a better policy is a one-line change.
 DEPLOYED_TRACKER_POLICY = "models/tracker/anchor_generalist/policy.pt"
 
+# The state estimate's learned slip correction (tracker_node.estimator.VelocityModel) the tracker runs by default.
+DEPLOYED_VELOCITY_ESTIMATOR = "models/tracker/velocity_estimator/velocity.pt"
+
 
 # The style and content judges (SRA / CRA / FMD): judge 1, the temporal-conv evaluation network; judge 2, a GRU
 # trained apart (training.eval_classifiers). Every style figure names the judge it comes from.
@@ -29,6 +32,10 @@ JUDGES = ("models/eval/motion_eval_net.pt", "models/eval/judge_gru/motion_eval_n
 
 def deployed_tracker_policy() -> Path:
     return repo_root() / DEPLOYED_TRACKER_POLICY
+
+
+def deployed_velocity_estimator() -> Path:
+    return repo_root() / DEPLOYED_VELOCITY_ESTIMATOR
 
 
 def data_root() -> Path:

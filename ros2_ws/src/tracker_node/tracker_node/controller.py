@@ -16,7 +16,7 @@ import numpy as np
 from g1_robot import NUM_JOINTS, robot_table
 from g1_robot.reference import G1Reference
 from styleg1_common.geometry import yaw_from_wxyz
-from tracker_node.estimator import FootKinematics, LegOdometry
+from tracker_node.estimator import FootKinematics, LegOdometry, VelocityModel
 from tracker_node.policy import (PolicyConfig, ProprioHistory, TrackerPolicy, action_to_target, assemble, load_policy,
                                  proprio_frame)
 from tracker_node.reference import PREVIEW_HORIZON_S, ReferenceBank
@@ -60,6 +60,20 @@ class StepResult:
     tracking_error: float
 
 
+ESTIMATORS = ("learned", "kinematic")
+
+
+def load_velocity_estimator(estimator: str | Path) -> VelocityModel | None:
+    """"learned": the deployed velocity model; "kinematic": none (leg odometry alone); else a model's path."""
+    if str(estimator) == "kinematic":
+        return None
+    if str(estimator) == "learned":
+        from styleg1_common.paths import deployed_velocity_estimator
+
+        return VelocityModel.from_checkpoint(deployed_velocity_estimator())
+    return VelocityModel.from_checkpoint(Path(estimator))
+
+
 def normalised_joint_error(q: np.ndarray, q_ref: np.ndarray) -> float:
     """Mean over joints of |q - q_ref| / joint range (0 = perfect, 1 = a full range off)."""
     t = robot_table()
@@ -71,7 +85,8 @@ class TrackingController:
 
     HOLD_KD_SCALE = 3.0
 
-    def __init__(self, policy: TrackerPolicy | None, cfg: PolicyConfig | None = None):
+    def __init__(self, policy: TrackerPolicy | None, cfg: PolicyConfig | None = None,
+                 velocity: VelocityModel | None = None):
         self.policy = policy
         self.cfg = policy.cfg if policy is not None else (cfg or PolicyConfig())
         self._act = policy.frozen_actor() if policy is not None else None
@@ -81,10 +96,10 @@ class TrackingController:
         self.last_target: np.ndarray | None = None
         self.last_q: np.ndarray | None = None
         self.mode = Mode.IDLE
-        # the robot's own pose estimate (leg odometry + IMU heading): the anchor observation's source, published by
-        # the node as nav_msgs/Odometry
+        # the robot's own pose estimate (leg odometry + IMU heading, with the learned slip correction when
+        # ``velocity`` is given): the anchor observation's source, published by the node as nav_msgs/Odometry
         self.kinematics = FootKinematics()
-        self.odometry = LegOdometry(1, control_dt=self.cfg.control_dt)
+        self.odometry = LegOdometry(1, control_dt=self.cfg.control_dt, velocity=velocity)
         # diagnosis only: False feeds an anchor-observing policy a zero path error (it then believes it is on the path)
         self.observe_anchor = True
         # an external pose source (motion capture, external odometry): a callable giving the pelvis (x, y) and yaw in
@@ -92,11 +107,15 @@ class TrackingController:
         self.external_pose = None
 
     @staticmethod
-    def from_checkpoint(path: Path | None) -> "TrackingController":
+    def from_checkpoint(path: Path | None, estimator: str | Path = "learned") -> "TrackingController":
+        """The policy at ``path`` (None or missing: PD playback) with the state estimate ``estimator``:
+        "learned" (the deployed velocity model, ``styleg1_common.paths.DEPLOYED_VELOCITY_ESTIMATOR``), "kinematic"
+        (leg odometry alone) or the path of a velocity model."""
+        velocity = load_velocity_estimator(estimator)
         if path is None or not Path(path).is_file():
-            return TrackingController(None)
+            return TrackingController(None, velocity=velocity)
         policy, _ = load_policy(Path(path))
-        return TrackingController(policy)
+        return TrackingController(policy, velocity=velocity)
 
     def warm_up(self, ticks: int = 3) -> float:
         """Run the control law a few ticks on a still reference at the default pose, then forget it.
@@ -200,8 +219,11 @@ class TrackingController:
             self.mode = Mode.HOLD
             return StepResult(self.hold(), self.mode, False, False, "non-finite state", frame, progress, err)
         self.last_q = q.copy()
+        if acc is None and self.odometry.velocity is not None:
+            acc = np.array([0.0, 0.0, 9.81])  # a state without the accelerometer: read as standing still
         self.odometry.update(self.kinematics.points_in_base(q)[None], quat_wxyz[None],
-                             acc=None if acc is None else np.asarray(acc, dtype=np.float64)[None])
+                             acc=None if acc is None else np.asarray(acc, dtype=np.float64)[None],
+                             gyro=ang_vel_b[None], q=q[None], dq=dq[None])
         if self.external_pose is not None:
             xy, yaw = self.external_pose()
             self.odometry.pos[0, :2], self.odometry.yaw[0] = xy, yaw

@@ -16,20 +16,28 @@ reference's frame, so they are estimated the way a legged robot without external
   contact);
 - **heading from the IMU** (its yaw, offset at the start so that the estimate begins at the reference's pose).
 
-``interval_stance`` (off; what the policies were trained with) takes as the stance point the one that was low at
-both ends of each control period rather than at its end, so that a foot that lands within the period does not lend
-its swing to the step: measured with ``training.experiments.odometry_scale``, the estimate's share of the true
-displacement on training walks goes 0.80 -> 0.84.
-
 Drift comes from foot slip, from the soft stance choice during toe-off and flight phases (runs), and from sensor
-noise; it is the estimator's error, measured (``training.tracker.evaluate`` reports it) and trained with (the
-training environment runs this same filter on its simulated sensors), so the simulation's figures are what a robot
-would get. On a G1 whose IMU yaw drifts, the heading estimate inherits that drift; an external odometry or mocap
+noise; it is the estimator's error, measured (``training.tracker.evaluate`` reports it; the policies were trained
+with this kinematic filter running on the training environment's simulated sensors), so the simulation's figures
+are what a robot would get. On a G1 whose IMU yaw drifts, the heading estimate inherits that drift; an external odometry or mocap
 source replaces the whole estimate through the same interface (``xy``, ``yaw``).
+
+**Learned slip correction** (``velocity``: a `VelocityModel`, the deployed one by default in the controller). In
+the simulator the stance foot does not stay put: the sole rolls and creeps forward on the floor by about a tenth of
+the distance walked, so the kinematic step above covers only ~0.85 of the true displacement (walks and runs). The
+velocity model, a small MLP trained by regression on simulated rollouts (``training.tracker.velocity_estimator``),
+maps a short window of what the robot senses (the kinematic step, the soft stance weights, the sole points and their
+motion in the heading frame, gravity, gyro, accelerometer, joint angles and speeds: `velocity_features`) to the
+pelvis's planar velocity in the IMU heading frame; the estimate integrates it instead of the kinematic step. It
+uses no sensor a G1 lacks; what it learned of the simulator's foot-floor contact is what a robot would need to
+re-fit on its own floors (with motion capture), as for any calibrated odometry.
 
 Batched over N robots (the training environments); the node and the offline rollout use N = 1.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -74,13 +82,109 @@ def sole_points(foot_pos: np.ndarray, foot_mat: np.ndarray) -> np.ndarray:
     return pts.reshape(foot_pos.shape[0], -1, 3)
 
 
+# per control tick, what `velocity_features` gives the velocity model (in this order)
+VELOCITY_FEATURE_GROUPS = (("kinematic step velocity, heading frame", 2), ("stance weights of the 4 sole points", 4),
+                           ("sole points from the pelvis, heading frame", 12), ("their velocity, heading frame", 12),
+                           ("gravity in the IMU frame", 3), ("gyro", 3), ("accelerometer", 3), ("joint angles", 29),
+                           ("joint speeds / 10", 29))
+VELOCITY_FEATURES = sum(n for _, n in VELOCITY_FEATURE_GROUPS)
+
+
+def heading_rotate(v: np.ndarray, yaw: np.ndarray, inverse: bool = False) -> np.ndarray:
+    """(N, ..., 2+) planar vectors rotated by ``yaw`` (N,) (``inverse``: by -yaw, world -> heading frame)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    if inverse:
+        s = -s
+    shape = (-1,) + (1,) * (v.ndim - 2)
+    c, s = c.reshape(shape), s.reshape(shape)
+    out = v.copy()
+    out[..., 0] = c * v[..., 0] - s * v[..., 1]
+    out[..., 1] = s * v[..., 0] + c * v[..., 1]
+    return out
+
+
+def velocity_features(step_w: np.ndarray, w: np.ndarray, feet_w: np.ndarray, prev_feet_w: np.ndarray,
+                      R: np.ndarray, imu_yaw: np.ndarray, gyro: np.ndarray, acc: np.ndarray, q: np.ndarray,
+                      dq: np.ndarray, dt: float) -> np.ndarray:
+    """(M, VELOCITY_FEATURES) one tick's inputs of the velocity model (`VELOCITY_FEATURE_GROUPS`), from the
+    estimator's kinematic step ``step_w`` (M, 2, world-aligned), stance weights ``w`` (M, 4), sole points ``feet_w``
+    now and a period ago (M, 4, 3, world-aligned), the IMU rotation ``R`` (M, 3, 3) and yaw, and the sensed gyro,
+    accelerometer, joint angles and speeds."""
+    fh = heading_rotate(feet_w, imu_yaw, inverse=True)
+    dfh = fh - heading_rotate(prev_feet_w, imu_yaw, inverse=True)
+    m = len(w)
+    return np.concatenate([heading_rotate(step_w, imu_yaw, inverse=True) / dt, w, fh.reshape(m, -1),
+                           dfh.reshape(m, -1) / dt, R[:, 2, :], gyro, acc, q, 0.1 * dq], 1)
+
+
+def velocity_net(inputs: int, hidden: tuple[int, ...]):
+    import torch
+
+    layers, n = [], inputs
+    for h in hidden:
+        layers += [torch.nn.Linear(n, h), torch.nn.ELU()]
+        n = h
+    return torch.nn.Sequential(*layers, torch.nn.Linear(n, 2))
+
+
+def feature_windows(f: np.ndarray, history: int) -> np.ndarray:
+    """(T, F) one rollout's per-tick features -> (T, history, F) the model's input windows, the first tick
+    repeated before the start (as `LegOdometry` fills a fresh window)."""
+    pad = np.concatenate([np.repeat(f[:1], history - 1, 0), f], 0)
+    return np.stack([pad[i:i + len(f)] for i in range(history)], 1)
+
+
+@dataclass
+class VelocityModel:
+    """The learned planar velocity (module docstring): a window of ``history`` ticks of `velocity_features`,
+    normalised by ``mean`` / ``std``, -> the pelvis's (forward, left) velocity in the IMU heading frame, m/s."""
+
+    net: object
+    mean: np.ndarray
+    std: np.ndarray
+    history: int
+    meta: dict
+
+    @classmethod
+    def from_checkpoint(cls, path: Path) -> "VelocityModel":
+        import torch
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"velocity model {path} not found (train one with "
+                                    f"python -m training.tracker.velocity_estimator, or use the kinematic estimate)")
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+        if ck.get("features") != VELOCITY_FEATURES:
+            raise ValueError(f"{path}: trained on {ck.get('features')} features per tick, this estimator gives "
+                             f"{VELOCITY_FEATURES}")
+        net = velocity_net(ck["history"] * VELOCITY_FEATURES, tuple(ck["hidden"]))
+        net.load_state_dict(ck["state_dict"])
+        net.eval()
+        return cls(net, ck["mean"].numpy().astype(np.float32), ck["std"].numpy().astype(np.float32),
+                   int(ck["history"]), dict(ck.get("meta", {})))
+
+    def __call__(self, window: np.ndarray) -> np.ndarray:
+        """(M, history, VELOCITY_FEATURES) -> (M, 2) velocity in the heading frame."""
+        import torch
+
+        x = (window.reshape(len(window), -1).astype(np.float32) - self.mean) / self.std
+        with torch.inference_mode():
+            return self.net(torch.from_numpy(x)).numpy().astype(np.float64)
+
+
 class LegOdometry:
     """Pelvis position (x, y, z) and heading from leg kinematics and the IMU, for N robots."""
 
     def __init__(self, n: int = 1, stance_sigma_m: float = 0.003, control_dt: float = 0.02,
-                 flight_g: tuple[float, float] = (0.25, 0.65), interval_stance: bool = False):
+                 flight_g: tuple[float, float] = (0.25, 0.65), velocity: VelocityModel | None = None):
         self.n, self.sigma, self.dt, self.flight_g = n, stance_sigma_m, control_dt, flight_g
-        self.interval_stance = interval_stance
+        self.velocity = velocity
+        # the velocity model's input window, oldest first
+        self.window = np.zeros((n, velocity.history if velocity else 0, VELOCITY_FEATURES))
+        # keep the last update's velocity features (``last_features``, (M, VELOCITY_FEATURES)) without a model:
+        # what the velocity model's training data are made of
+        self.keep_features = False
+        self.last_features: np.ndarray | None = None
         self.pos = np.zeros((n, 3))
         self.vel = np.zeros((n, 3))          # world-frame pelvis velocity of the last update (m/s)
         self.yaw_offset = np.zeros(n)
@@ -111,11 +215,13 @@ class LegOdometry:
         self.yaw[ids] = self.start_pose[ids, 3]
         self.fresh[ids] = True
 
-    def update(self, feet_b: np.ndarray, quat_wxyz: np.ndarray, ids=None, acc: np.ndarray | None = None) -> None:
+    def update(self, feet_b: np.ndarray, quat_wxyz: np.ndarray, ids=None, acc: np.ndarray | None = None,
+               gyro: np.ndarray | None = None, q: np.ndarray | None = None, dq: np.ndarray | None = None) -> None:
         """One control period: ``feet_b`` (M, 4, 3) sole points relative to the pelvis in the pelvis frame (forward
         kinematics of the measured joints), ``quat_wxyz`` (M, 4) the IMU orientation as measured, for the robots
         ``ids`` (M of them; all N when None); ``acc`` (M, 3) the accelerometer's specific force (m/s^2, IMU frame),
-        for the flight phases (None: always in contact)."""
+        for the flight phases (None: always in contact). With a velocity model, ``acc``, ``gyro`` (M, 3) and the
+        sensed joint angles and speeds ``q``, ``dq`` (M, 29) are its inputs too and must be given."""
         # all robots: slices (no fancy-index copies)
         ids = slice(None) if ids is None else np.atleast_1d(np.asarray(ids))
         R = quat_to_matrix_wxyz(np.asarray(quat_wxyz, dtype=np.float64))
@@ -123,12 +229,6 @@ class LegOdometry:
         z = feet_w[..., 2]
         e = np.exp((z.min(-1, keepdims=True) - z) / self.sigma)
         w = e / e.sum(-1, keepdims=True)
-        if self.interval_stance:  # the point that stood over the whole period: low at both of its ends
-            zi = np.maximum(z, self.prev_feet[ids][..., 2])
-            ei = np.exp((zi.min(-1, keepdims=True) - zi) / self.sigma)
-            wi = ei / ei.sum(-1, keepdims=True)
-        else:
-            wi = w
         imu_yaw = yaw_from_wxyz(quat_wxyz)
         new = self.fresh[ids]
         if new.any():
@@ -138,11 +238,25 @@ class LegOdometry:
             # the stance point is on the floor: the height of the pelvis above it at the start calibrates z
             self.z_offset[fi] = self.start_pose[fi, 2] + np.sum(w[new] * z[new], -1)
         d = feet_w - self.prev_feet[ids]
-        sx, sy = -np.sum(wi * d[..., 0], -1), -np.sum(wi * d[..., 1], -1)
+        sx, sy = -np.sum(w * d[..., 0], -1), -np.sum(w * d[..., 1], -1)
         # from the IMU's world frame into the estimate's (the start pose's): rotate by the yaw offset
         c, sn = np.cos(self.yaw_offset[ids]), np.sin(self.yaw_offset[ids])
         step = np.stack([c * sx - sn * sy, sn * sx + c * sy], -1)
-        if acc is not None:
+        if self.velocity is not None or self.keep_features:
+            if acc is None or gyro is None or q is None or dq is None:
+                raise ValueError("the learned velocity estimate needs acc, gyro, q and dq on every update")
+            f = velocity_features(np.stack([sx, sy], -1), w, feet_w, self.prev_feet[ids], R, imu_yaw,
+                                  np.asarray(gyro, dtype=np.float64), np.asarray(acc, dtype=np.float64),
+                                  np.asarray(q, dtype=np.float64), np.asarray(dq, dtype=np.float64), self.dt)
+            self.last_features = f
+        if self.velocity is not None:
+            win = self.window[ids]
+            win[new] = f[new, None, :]              # a fresh window repeats its first tick
+            win = np.concatenate([win[:, 1:], f[:, None]], 1)
+            self.window[ids] = win
+            v = heading_rotate(self.velocity(win), imu_yaw)
+            step = np.stack([c * v[:, 0] - sn * v[:, 1], sn * v[:, 0] + c * v[:, 1]], -1) * self.dt
+        elif acc is not None:
             lo, hi = self.flight_g
             k = np.clip((np.linalg.norm(acc, axis=-1) / 9.81 - lo) / (hi - lo), 0.0, 1.0)[:, None]
             step = k * step + (1.0 - k) * self.vel[ids, :2] * self.dt

@@ -27,7 +27,7 @@ from builtin_interfaces.msg import Time
 
 from g1_robot import CONTROL_PERIOD_S, JOINT_NAMES
 from g1_robot.reference import G1Reference
-from styleg1_common.paths import DEPLOYED_TRACKER_POLICY, deployed_tracker_policy
+from styleg1_common.paths import DEPLOYED_TRACKER_POLICY, DEPLOYED_VELOCITY_ESTIMATOR, deployed_tracker_policy
 from styleg1_ros.interfaces import CLOCK_MODES, TOPICS
 from styleg1_ros.messages import (REFERENCE_PREFIX, estimate_message, reference_from_msg, robot_description_msg,
                                    tf_message)
@@ -66,6 +66,9 @@ class TrackerOptions:
     policy: Path | None = option(None, f"policy checkpoint (default {DEPLOYED_TRACKER_POLICY})")
     controller: str = option("auto", "policy: the checkpoint; pd: PD playback of the reference (baseline); auto: "
                              "the policy if its checkpoint exists", choices=("auto", "policy", "pd"))
+    estimator: str = option("learned", "the pose estimate the anchor observation reads: learned (leg odometry + IMU "
+                            f"with the learned slip correction, {DEPLOYED_VELOCITY_ESTIMATOR}), kinematic (leg "
+                            "odometry + IMU alone) or the path of a velocity model")
     mode: str = option("lockstep", "the bridge's clock mode: sets the QoS of /g1/state and /g1/joint_targets",
                        choices=CLOCK_MODES)
     idle_hold: bool = option(True, "realtime: between trials, answer every state (after a trial: the policy on its "
@@ -95,7 +98,10 @@ class TrackerNode(Node):
         use = None if args.controller == "pd" else (path if Path(path).is_file() else None)
         if args.controller == "policy" and use is None:
             raise SystemExit(f"controller:=policy: no checkpoint at {path}")
-        self.controller = TrackingController.from_checkpoint(use)
+        try:
+            self.controller = TrackingController.from_checkpoint(use, args.estimator)
+        except (FileNotFoundError, ValueError) as e:
+            raise SystemExit(f"estimator:={args.estimator}: {e}")
         if abs(self.controller.cfg.control_dt - args.control_period) > 1e-9:
             # the policy acts once per state; a bridge publishing at another period would run it at the wrong rate
             raise SystemExit(f"the policy was trained at a control period of {1e3 * self.controller.cfg.control_dt:g} "

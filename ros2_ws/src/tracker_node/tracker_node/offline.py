@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from g1_robot import CONTROL_PERIOD_S
+from g1_robot import CONTROL_PERIOD_S, NUM_JOINTS
 from styleg1_common.geometry import yaw_from_wxyz
 from styleg1_common.path import path_following
 
@@ -40,8 +40,13 @@ def reset_like_the_bridge(sim, ref, frame: int) -> None:
               root_lin_vel=pose.root_lin_vel, root_ang_vel=pose.root_ang_vel, place_on_ground=True)
 
 
-def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig(), record: bool = False) -> dict:
-    """One seeded rollout of controller ``ctl`` on ``ref`` in ``sim`` (a ``g1_sim_bridge.sim.G1Sim``)."""
+def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig(), record: bool = False,
+                sensed: bool = False) -> dict:
+    """One seeded rollout of controller ``ctl`` on ``ref`` in ``sim`` (a ``g1_sim_bridge.sim.G1Sim``).
+
+    ``record``: the executed motion at the control rate (``executed``); ``sensed``: per control tick what the
+    controller was given and where the pelvis really was (``sensed``: ``time``, ``quat_wxyz``, ``gyro``, ``q``, ``dq``,
+    ``acc`` as sensed, noise included, and the true ``root_pos`` / ``root_quat_wxyz``), the state estimator's data."""
     rng = np.random.default_rng(seed)
     if cfg.pose not in ("estimate", "truth"):
         raise ValueError(f"pose must be 'estimate' or 'truth', got {cfg.pose!r}")
@@ -59,10 +64,14 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig(), 
     ticks = 0
     start_xy = sim.data.qpos[0:2].copy()
     trace: list[np.ndarray] = []
+    sensed_rows: list[np.ndarray] = []
     for _ in range(steps):
         st = sim.state()
         if record:
             trace.append(sim.data.qpos.copy())
+        if sensed:
+            sensed_rows.append(np.concatenate([[st.sim_time], st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel,
+                                         st.imu_acc, sim.data.qpos[0:7]]))
         res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, int(st.status),
                        acc=st.imu_acc)
         if res.done:
@@ -89,4 +98,10 @@ def run_rollout(sim, ctl, ref, seed: int, cfg: RolloutConfig = RolloutConfig(), 
         qp = np.asarray(trace)
         out["executed"] = {"fps": 1.0 / CONTROL_PERIOD_S, "root_pos": qp[:, 0:3],
                            "root_quat_xyzw": qp[:, [4, 5, 6, 3]], "joint_pos": qp[:, sim.idx.qpos_adr]}
+    if sensed:
+        tk = np.asarray(sensed_rows)
+        n = NUM_JOINTS
+        out["sensed"] = {"time": tk[:, 0], "quat_wxyz": tk[:, 1:5], "gyro": tk[:, 5:8], "q": tk[:, 8:8 + n],
+                         "dq": tk[:, 8 + n:8 + 2 * n], "acc": tk[:, 8 + 2 * n:11 + 2 * n],
+                         "root_pos": tk[:, 11 + 2 * n:14 + 2 * n], "root_quat_wxyz": tk[:, 14 + 2 * n:18 + 2 * n]}
     return out

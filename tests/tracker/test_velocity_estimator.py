@@ -1,0 +1,122 @@
+"""The state estimate's learned slip correction (tracker_node.estimator.VelocityModel,
+training.tracker.velocity_estimator)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from g1_robot import CONTROL_PERIOD_S
+from styleg1_common.geometry import yaw_from_wxyz
+from styleg1_common.paths import deployed_velocity_estimator
+from tracker_node.estimator import (VELOCITY_FEATURES, FootKinematics, LegOdometry, VelocityModel, feature_windows,
+                                    heading_rotate)
+
+# held-out walks of the test split (models/eval/split.json), none seen by the velocity model or the policy
+HELD_OUT_WALKS = ("dataset-2_walk_active_006", "dataset-2_walk_elderly_002", "dataset-2_walk-turn-left_active_001")
+
+
+@pytest.fixture(scope="module")
+def held_out_walks(shared_data):
+    import json
+    from pathlib import Path
+
+    from retarget_node.core import retarget
+    from retarget_node.human_input import load_bvh_rep103
+
+    test_split = json.loads(Path("models/eval/split.json").read_text())["splits"]["test"]
+    refs = []
+    for key in HELD_OUT_WALKS:
+        assert key in test_split
+        bvh = next((shared_data / "bandai_namco_motion" / "dataset").rglob(f"{key}.bvh"))
+        refs.append(retarget(*load_bvh_rep103(bvh), reference_id=key).checked())
+    return refs
+
+
+def _sensed_rollout(ref, seed=0, randomize=True):
+    from g1_sim_bridge.randomization import RandomizationRanges
+    from g1_sim_bridge.sim import G1Sim, SimConfig
+    from tracker_node.controller import TrackingController
+    from tracker_node.offline import RolloutConfig, run_rollout
+    from styleg1_common.paths import deployed_tracker_policy
+
+    sim = G1Sim(SimConfig(), RandomizationRanges())
+    ctl = TrackingController.from_checkpoint(deployed_tracker_policy(), "kinematic")
+    r = run_rollout(sim, ctl, ref, seed, RolloutConfig(pose="truth", randomize=randomize), sensed=True)
+    return {"reference": ref.reference_id, "cluster": "walk", "success": r["success"], **r["sensed"]}
+
+
+def test_the_running_estimate_feeds_the_model_what_it_was_trained_on(held_out_walks):
+    """On a simulated walk, the estimator's per-tick velocity (its rolling window of features) equals the model
+    applied to the training path's windows of the same ticks (`rollout_features` + `feature_windows`), so the
+    deployed estimator sees the inputs it was fitted to; and it refuses an update without the model's inputs."""
+    from training.tracker.velocity_estimator import rollout_features
+
+    vm = VelocityModel.from_checkpoint(deployed_velocity_estimator())
+    r = _sensed_rollout(held_out_walks[0])
+    f, xy_kin, _ = rollout_features(r)
+    assert f.shape == (len(r["time"]), VELOCITY_FEATURES)
+    v_batch = vm(feature_windows(f, vm.history))
+    kin = FootKinematics()
+    odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, velocity=vm)
+    odo.reset([0], r["root_pos"][:1], [float(yaw_from_wxyz(r["root_quat_wxyz"][0]))])
+    feet = kin.points_in_base(r["q"])
+    xy = []
+    for k in range(len(feet)):
+        odo.update(feet[k][None], r["quat_wxyz"][k][None], acc=r["acc"][k][None], gyro=r["gyro"][k][None],
+                   q=r["q"][k][None], dq=r["dq"][k][None])
+        xy.append(odo.xy[0].copy())
+    xy = np.asarray(xy)
+    # the batch path: heading-frame velocity -> world (the IMU's yaw, then the estimate's yaw offset) -> integrated
+    imu_yaw = yaw_from_wxyz(r["quat_wxyz"])
+    v_w = heading_rotate(v_batch, imu_yaw)
+    v_w = heading_rotate(v_w, np.full(len(v_w), odo.yaw_offset[0]))
+    v_w[0] = 0.0  # the first tick sets the estimate's frame and does not move it
+    want = r["root_pos"][0, :2] + np.cumsum(v_w * CONTROL_PERIOD_S, 0)
+    assert np.allclose(xy, want, atol=1e-5)
+    assert not np.allclose(xy, xy_kin, atol=1e-2)  # and it is not the kinematic estimate
+    with pytest.raises(ValueError, match="needs acc, gyro, q and dq"):
+        odo.update(feet[0][None], r["quat_wxyz"][0][None], acc=r["acc"][0][None])
+
+
+def test_the_learned_estimate_follows_held_out_walks_better_than_leg_odometry(held_out_walks):
+    """Three held-out walks (retargeted here, the bridge's randomisation and pushes), steered by the true pose: the
+    kinematic leg odometry loses the slip of the stance foot (it covers under 0.93 of the true displacement), the
+    learned estimate covers 0.93-1.07 of it and ends at most half as far from the true pelvis per metre."""
+    from training.tracker.velocity_estimator import evaluate_rollouts
+
+    rollouts = [_sensed_rollout(ref, seed=3) for ref in held_out_walks]
+    s = evaluate_rollouts(deployed_velocity_estimator(), rollouts)["summary"]["all"]
+    print("\n", s)
+    assert s["rollouts"] == len(HELD_OUT_WALKS)
+    kin, learned = s["kinematic"], s["learned"]
+    assert kin["scale_median"] < 0.93
+    assert 0.93 <= learned["scale_median"] <= 1.07
+    assert learned["end_error_per_m_median"] <= 0.5 * kin["end_error_per_m_median"]
+    assert learned["heading_deg_median"] <= 5.0
+
+
+def test_collect_train_evaluate_learns_from_scratch(tmp_path, held_out_walks):
+    """The three steps end to end on three walks with a tiny run: the data hold the ticks, the trained model's
+    validation error falls below its first epoch's, and it loads and evaluates."""
+    from styleg1_common.paths import deployed_tracker_policy
+    from training.tracker import velocity_estimator as ve
+
+    refs = tmp_path / "refs"
+    refs.mkdir()
+    for ref in held_out_walks:
+        ref.save(refs / f"{ref.reference_id}.npz")
+
+    for name, files in (("train", sorted(refs.glob("*.npz"))[:2]), ("val", sorted(refs.glob("*.npz"))[2:])):
+        n = ve.collect(deployed_tracker_policy(), files, 1, tmp_path / f"{name}.npz")
+        assert n == len(files)
+    data = ve.load_rollouts(tmp_path / "train.npz")
+    assert len(data) == 2 and all(len(r["time"]) == len(r["q"]) > 100 for r in data)
+    meta = ve.train(tmp_path / "train.npz", tmp_path / "val.npz", tmp_path / "v.pt", history=4, hidden=(32,),
+                    epochs=6)
+    assert meta["best_val_mse"] < meta["curve"][0]["val_mse"]
+    vm = VelocityModel.from_checkpoint(tmp_path / "v.pt")
+    assert vm.history == 4
+    out = ve.evaluate(tmp_path / "v.pt", tmp_path / "val.npz")
+    assert out["summary"]["all"]["rollouts"] == 1
+    with pytest.raises(FileNotFoundError, match="velocity model"):
+        VelocityModel.from_checkpoint(tmp_path / "missing.pt")

@@ -1,0 +1,365 @@
+"""The state estimate's learned slip correction (`tracker_node.estimator.VelocityModel`): collect, train, evaluate.
+
+    python -m training.tracker.velocity_estimator collect --split models/eval/split.json:train --rollouts 2 \\
+        --out runs/velocity/train.npz
+    python -m training.tracker.velocity_estimator collect --split models/eval/split.json:val --out runs/velocity/val.npz
+    python -m training.tracker.velocity_estimator train --data runs/velocity/train.npz --val runs/velocity/val.npz \\
+        --out models/tracker/velocity_estimator/velocity.pt
+    python -m training.tracker.velocity_estimator evaluate --model models/tracker/velocity_estimator/velocity.pt \\
+        --data runs/velocity/test.npz
+
+**collect** runs the evaluation's rollouts (`tracker_node.offline.run_rollout`: 1 kHz capsule-foot physics, the
+bridge's randomisation and pushes) of a tracking policy with its anchor fed the simulator's true pose, so that the
+robot goes where the references go, and stores per control tick what the controller sensed (noise included) and where
+the pelvis truly was; every content, the gestures too (standing still is what the estimate must not turn into a walk;
+``--clusters`` picks content clusters). **train** turns each rollout into the velocity model's inputs
+with the estimator's own code (`LegOdometry` with ``keep_features``: `velocity_features`, windows of ``--history``
+ticks as the running estimator fills them) and regresses the true planar pelvis velocity in the IMU heading frame
+(MSE, AdamW, cosine learning rate); the checkpoint kept is the one with the lowest validation loss. **evaluate** integrates the model's
+velocity over each recorded rollout (open loop, from the true start pose, as the running estimator does) and prints
+per content cluster, against the kinematic leg odometry on the same ticks: the **scale** (the estimate's displacement
+projected on the true one, over the true displacement; 1 = no lag), the share of rollouts with the scale within
++-5 %, the \\|heading\\| of the estimate's displacement against the true one and the estimate's end-point error per
+metre travelled (medians; rollouts travelling under 0.5 m left out), and over the rollouts that stay in place (the
+gestures) the **in-place drift**, the distance between the estimate's and the true end point. The closed-loop
+figures (the policy steering by the estimate) come from ``training.tracker.evaluate --estimator``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+SENSED = ("time", "quat_wxyz", "gyro", "q", "dq", "acc", "root_pos", "root_quat_wxyz")
+MIN_TRAVEL_M = 0.5
+
+_W: dict = {}
+
+
+def _init(policy: str) -> None:
+    import torch
+
+    from g1_sim_bridge.randomization import RandomizationRanges
+    from g1_sim_bridge.sim import G1Sim, SimConfig
+    from tracker_node.controller import TrackingController
+
+    torch.set_num_threads(1)
+    _W["sim"] = G1Sim(SimConfig(), RandomizationRanges())
+    _W["ctl"] = TrackingController.from_checkpoint(Path(policy), "kinematic")
+
+
+def _collect_one(job) -> dict | None:
+    from g1_robot.reference import G1Reference
+    from tracker_node.offline import RolloutConfig, run_rollout
+    from training.tracker.clusters import content_cluster
+
+    path, seed, clusters = job
+    ref = G1Reference.load(Path(path))
+    cluster = content_cluster(ref)
+    if clusters and cluster not in clusters:
+        return None
+    r = run_rollout(_W["sim"], _W["ctl"], ref, seed, RolloutConfig(pose="truth"), sensed=True)
+    return {"reference": ref.reference_id, "cluster": cluster, "success": r["success"], **r["sensed"]}
+
+
+def collect(policy: Path, files: list[Path], rollouts: int, out: Path, workers: int = 1, seed: int = 0,
+            clusters: tuple[str, ...] = ()) -> int:
+    jobs = [(str(f), seed + 1000 * i + k, tuple(clusters)) for i, f in enumerate(files) for k in range(rollouts)]
+    rows: list[dict] = []
+    t0 = time.monotonic()
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init, initargs=(str(policy),)) as pool:
+        for i, r in enumerate(pool.imap(_collect_one, jobs)):
+            if r is not None:
+                rows.append(r)
+            if (i + 1) % max(1, len(jobs) // 20) == 0 or i + 1 == len(jobs):
+                print(f"[velocity_estimator] collect {i + 1}/{len(jobs)} rollouts ({len(rows)} kept, "
+                      f"{time.monotonic() - t0:.0f} s)", flush=True)
+    if not rows:
+        raise SystemExit("[velocity_estimator] no references of the chosen clusters among the files")
+    lengths = np.array([len(r["time"]) for r in rows])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out, lengths=lengths, reference=np.array([r["reference"] for r in rows]),
+                        cluster=np.array([r["cluster"] for r in rows]), success=np.array([r["success"] for r in rows]),
+                        policy=str(policy), **{k: np.concatenate([r[k] for r in rows]) for k in SENSED})
+    print(f"[velocity_estimator] {len(rows)} rollouts, {lengths.sum()} ticks -> {out}")
+    return len(rows)
+
+
+def load_rollouts(path: Path | list[Path]) -> list[dict]:
+    """The rollouts of one ``collect`` file (or of several, in order)."""
+    if isinstance(path, (list, tuple)):
+        return [r for p in path for r in load_rollouts(p)]
+    with np.load(path) as z:  # each key read once (an NpzFile decompresses the array on every access)
+        arrays = {k: z[k] for k in (*SENSED, "lengths", "reference", "cluster")}
+    ends = np.cumsum(arrays["lengths"])
+    return [{"reference": str(arrays["reference"][i]), "cluster": str(arrays["cluster"][i]),
+             **{k: arrays[k][a:b] for k in SENSED}} for i, (a, b) in enumerate(zip(np.r_[0, ends[:-1]], ends))]
+
+
+def rollout_features(r: dict, kinematics=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One recorded rollout -> per tick the velocity features (T, F), the kinematic estimate's xy (T, 2) and the
+    true planar velocity in the IMU heading frame (T, 2), all by the running estimator's code."""
+    from styleg1_common.geometry import yaw_from_wxyz
+    from tracker_node.estimator import FootKinematics, LegOdometry, heading_rotate
+
+    from g1_robot import CONTROL_PERIOD_S
+
+    kin = kinematics or FootKinematics()
+    odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S)
+    odo.keep_features = True
+    odo.reset([0], r["root_pos"][:1], [float(yaw_from_wxyz(r["root_quat_wxyz"][0]))])
+    feet = kin.points_in_base(r["q"])
+    f, xy = [], []
+    for k in range(len(feet)):
+        odo.update(feet[k][None], r["quat_wxyz"][k][None], acc=r["acc"][k][None], gyro=r["gyro"][k][None],
+                   q=r["q"][k][None], dq=r["dq"][k][None])
+        f.append(odo.last_features[0])
+        xy.append(odo.xy[0].copy())
+    yaw = yaw_from_wxyz(r["quat_wxyz"])
+    v = np.diff(r["root_pos"][:, :2], axis=0, prepend=r["root_pos"][:1, :2]) / CONTROL_PERIOD_S
+    return np.asarray(f), np.asarray(xy), heading_rotate(v, yaw, inverse=True)
+
+
+def dataset(rollouts: list[dict], history: int):
+    from tracker_node.estimator import FootKinematics, feature_windows
+
+    kin = FootKinematics()
+    X, Y = [], []
+    for r in rollouts:
+        f, _, y = rollout_features(r, kin)
+        X.append(feature_windows(f, history)[1:].reshape(len(f) - 1, -1))  # the first tick has no motion yet
+        Y.append(y[1:])
+    return np.concatenate(X).astype(np.float32), np.concatenate(Y).astype(np.float32)
+
+
+def train(data: Path | list[Path], val: Path | list[Path], out: Path, history: int = 8,
+          hidden: tuple[int, ...] = (256, 128),
+          epochs: int = 40, lr: float = 1e-3, weight_decay: float = 1e-4, batch: int = 512, seed: int = 0) -> dict:
+    import torch
+
+    from tracker_node.estimator import VELOCITY_FEATURES, velocity_net
+
+    torch.manual_seed(seed)
+    t0 = time.monotonic()
+    Xtr, Ytr = dataset(load_rollouts(data), history)
+    Xva, Yva = dataset(load_rollouts(val), history)
+    print(f"[velocity_estimator] {len(Xtr)} training ticks, {len(Xva)} validation ticks, {Xtr.shape[1]} inputs "
+          f"({time.monotonic() - t0:.0f} s)", flush=True)
+    X, Y, Xv, Yv = map(torch.from_numpy, (Xtr, Ytr, Xva, Yva))
+    mean, std = X.mean(0), X.std(0) + 1e-3
+    X, Xv = (X - mean) / std, (Xv - mean) / std
+    net = velocity_net(X.shape[1], hidden)
+    opt = torch.optim.AdamW(net.parameters(), lr, weight_decay=weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
+    best, best_state, curve = float("inf"), None, []
+    for ep in range(epochs):
+        net.train()
+        perm = torch.randperm(len(X))
+        tl = []
+        for i in range(0, len(X), batch):
+            b = perm[i:i + batch]
+            loss = torch.nn.functional.mse_loss(net(X[b]), Y[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            tl.append(loss.item())
+        sched.step()
+        net.eval()
+        with torch.no_grad():
+            vl = torch.nn.functional.mse_loss(net(Xv), Yv).item()
+        curve.append({"epoch": ep + 1, "train_mse": float(np.mean(tl)), "val_mse": vl})
+        if vl < best:
+            best, best_state = vl, {k: v.clone() for k, v in net.state_dict().items()}
+        print(f"[velocity_estimator] epoch {ep + 1}/{epochs} train MSE {np.mean(tl):.4f} val MSE {vl:.4f} "
+              f"(m/s)^2", flush=True)
+    meta = {"data": [str(p) for p in np.atleast_1d(data)], "val": [str(p) for p in np.atleast_1d(val)],
+            "training_ticks": int(len(Xtr)), "epochs": epochs, "lr": lr,
+            "weight_decay": weight_decay, "best_val_mse": best, "curve": curve}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"state_dict": best_state, "mean": mean, "std": std, "history": history, "hidden": list(hidden),
+                "features": VELOCITY_FEATURES, "meta": meta}, out)
+    print(f"[velocity_estimator] best validation MSE {best:.4f} -> {out}")
+    return meta
+
+
+def _path_scores(est: np.ndarray, true: np.ndarray) -> dict:
+    d_true, d_est = true[-1] - true[0], est[-1] - est[0]
+    dist = float(np.linalg.norm(d_true))
+    out = {"true_m": dist, "end_error_m": float(np.linalg.norm(d_est - d_true))}
+    if dist < MIN_TRAVEL_M:
+        return out
+    u = d_true / dist
+    return {**out, "scale": float(u @ d_est / dist),
+            "heading_deg": float(np.degrees(np.arctan2(u[0] * d_est[1] - u[1] * d_est[0], u @ d_est))),
+            "end_error_per_m": float(np.linalg.norm(d_est - d_true) / dist)}
+
+
+def evaluate(model: Path | None, data: Path | list[Path]) -> dict:
+    """Open-loop integration of the learned and the kinematic estimate over every recorded rollout (docstring)."""
+    return {"data": [str(p) for p in np.atleast_1d(data)], **evaluate_rollouts(model, load_rollouts(data))}
+
+
+def evaluate_rollouts(model: Path | None, rollouts: list[dict]) -> dict:
+    """`evaluate` on rollouts in memory (`load_rollouts`' dicts: reference, cluster and the ``SENSED`` arrays)."""
+    from g1_robot import CONTROL_PERIOD_S
+    from styleg1_common.geometry import yaw_from_wxyz
+    from tracker_node.estimator import FootKinematics, LegOdometry, VelocityModel
+
+    vm = VelocityModel.from_checkpoint(model) if model else None
+    names = ("kinematic", "learned") if vm is not None else ("kinematic",)
+    kin = FootKinematics()
+    rows, paths = [], {}
+    for r in rollouts:
+        true = r["root_pos"][:, :2]
+        feet = kin.points_in_base(r["q"])
+        ests = {}
+        for name in names:
+            odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, velocity=vm if name == "learned" else None)
+            odo.reset([0], r["root_pos"][:1], [float(yaw_from_wxyz(r["root_quat_wxyz"][0]))])
+            xy = []
+            for k in range(len(feet)):
+                odo.update(feet[k][None], r["quat_wxyz"][k][None], acc=r["acc"][k][None], gyro=r["gyro"][k][None],
+                           q=r["q"][k][None], dq=r["dq"][k][None])
+                xy.append(odo.xy[0].copy())
+            ests[name] = _path_scores(np.asarray(xy), true)
+            paths.setdefault(r["reference"], {"true": true})[name] = np.asarray(xy)
+        rows.append({"reference": r["reference"], "cluster": r["cluster"], **ests})
+    summary = {}
+    for c in sorted({r["cluster"] for r in rows}) + ["all"]:
+        rs = [r for r in rows if c in ("all", r["cluster"])]
+        moving = [r for r in rs if "scale" in r["kinematic"]]
+        still = [r for r in rs if "scale" not in r["kinematic"]]
+        summary[c] = {"rollouts": len(moving), "in_place_rollouts": len(still)}
+        for name in names:
+            e = {}
+            if moving:
+                sc = np.array([r[name]["scale"] for r in moving])
+                e.update({"scale_median": float(np.median(sc)),
+                          "scale_iqr": [float(np.percentile(sc, 25)), float(np.percentile(sc, 75))],
+                          "within_5pct": float(np.mean(np.abs(sc - 1.0) <= 0.05)),
+                          "heading_deg_median": float(np.median([abs(r[name]["heading_deg"]) for r in moving])),
+                          "end_error_per_m_median": float(np.median([r[name]["end_error_per_m"] for r in moving]))})
+            if still:
+                e["in_place_drift_m_median"] = float(np.median([r[name]["end_error_m"] for r in still]))
+            summary[c][name] = e
+    return {"model": str(model) if model else None, "summary": summary, "rollouts": rows, "paths": paths}
+
+
+def plot_paths(result: dict, png: Path, count: int = 6) -> None:
+    """The true pelvis path of the ``count`` longest recorded rollouts with the two estimates integrated over the
+    same ticks, one panel each (the start at the origin cross), and the training curve when the model has one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = sorted(result["rollouts"], key=lambda r: -r["kinematic"]["true_m"])[:count]
+    fig, axes = plt.subplots(1, len(rows), figsize=(3.2 * len(rows), 3.4), squeeze=False)
+    for ax, r in zip(axes[0], rows):
+        p = result["paths"][r["reference"]]
+        t0 = p["true"][0]
+        ax.plot(*(p["true"] - t0).T, "k-", lw=2.0, label="true pelvis")
+        ax.plot(*(p["kinematic"] - t0).T, "--", color="tab:orange", label="leg odometry")
+        if "learned" in p:
+            ax.plot(*(p["learned"] - t0).T, "-", color="tab:blue", label="learned")
+        ax.plot(0, 0, "k+", ms=10)
+        ax.set_aspect("equal", "datalim")
+        ax.set_title(r["reference"].replace("dataset-", "d").replace("_", " "), fontsize=8)
+        ax.set_xlabel("x [m]")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("y [m]")
+    axes[0][0].legend(fontsize=7, loc="best")
+    fig.suptitle("pelvis path: truth vs the estimates (held-out rollouts, open loop)", fontsize=10)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def table(summary: dict) -> str:
+    lines = ["| cluster | travelling / in place | estimate | scale median (IQR) | within +-5 % | \\|heading\\| | "
+             "end error per m | in-place drift |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for c, s in summary.items():
+        for name in ("kinematic", "learned"):
+            if name not in s:
+                continue
+            e = s[name]
+            moving = (f"{e['scale_median']:.3f} ({e['scale_iqr'][0]:.2f}-{e['scale_iqr'][1]:.2f}) | "
+                      f"{100 * e['within_5pct']:.0f} % | {e['heading_deg_median']:.1f} deg | "
+                      f"{e['end_error_per_m_median']:.3f} m") if "scale_median" in e else "– | – | – | –"
+            drift = f"{e['in_place_drift_m_median']:.2f} m" if "in_place_drift_m_median" in e else "–"
+            lines.append(f"| {c} | {s['rollouts']} / {s['in_place_rollouts']} | {name} | {moving} | {drift} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from styleg1_common.paths import DEPLOYED_TRACKER_POLICY, DEPLOYED_VELOCITY_ESTIMATOR
+
+    ap = argparse.ArgumentParser(prog="training.tracker.velocity_estimator", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("collect", help="record sensed rollouts of a policy steered by the true pose")
+    c.add_argument("--policy", type=Path, default=Path(DEPLOYED_TRACKER_POLICY))
+    c.add_argument("--refs", type=Path, nargs="+", default=[Path(".cache/references")])
+    c.add_argument("--split", default="models/eval/split.json:train")
+    c.add_argument("--contents", nargs="*", default=None)
+    c.add_argument("--clusters", nargs="*", default=[], help="content clusters to keep (walk, run, gesture; "
+                   "default every one)")
+    c.add_argument("--rollouts", type=int, default=1, help="rollouts per reference (seeds)")
+    c.add_argument("--max-refs", type=int, default=0)
+    c.add_argument("--workers", type=int, default=1)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--out", type=Path, required=True)
+    t = sub.add_parser("train", help="regress the planar pelvis velocity from the recorded rollouts")
+    t.add_argument("--data", type=Path, nargs="+", required=True, help="collect files to train on")
+    t.add_argument("--val", type=Path, nargs="+", required=True, help="collect files to choose the checkpoint on")
+    t.add_argument("--out", type=Path, default=Path(DEPLOYED_VELOCITY_ESTIMATOR))
+    t.add_argument("--history", type=int, default=8, help="control ticks per input window")
+    t.add_argument("--hidden", type=int, nargs="+", default=[256, 128])
+    t.add_argument("--epochs", type=int, default=40)
+    t.add_argument("--lr", type=float, default=1e-3)
+    t.add_argument("--weight-decay", type=float, default=1e-4)
+    t.add_argument("--threads", type=int, default=1)
+    e = sub.add_parser("evaluate", help="open-loop path of the learned and the kinematic estimate")
+    e.add_argument("--model", type=Path, default=Path(DEPLOYED_VELOCITY_ESTIMATOR))
+    e.add_argument("--data", type=Path, nargs="+", required=True)
+    e.add_argument("--out", type=Path, default=None, help="every rollout's figures (JSON)")
+    e.add_argument("--plot", type=Path, default=None, help="a PNG of the longest rollouts' paths")
+    a = ap.parse_args(argv)
+    import torch
+
+    if a.cmd == "collect":
+        from training.tracker.evaluate import select_references
+
+        files = select_references(a.refs, a.split, a.contents, a.max_refs)
+        if not files:
+            print("[velocity_estimator] no references", file=sys.stderr)
+            return 2
+        collect(a.policy, files, a.rollouts, a.out, a.workers, a.seed, tuple(a.clusters))
+    elif a.cmd == "train":
+        torch.set_num_threads(a.threads)
+        for p in (*a.data, *a.val):
+            if not p.is_file():
+                print(f"[velocity_estimator] {p} not found (make it with the collect command)", file=sys.stderr)
+                return 2
+        train(a.data, a.val, a.out, a.history, tuple(a.hidden), a.epochs, a.lr, a.weight_decay)
+    else:
+        torch.set_num_threads(1)
+        out = evaluate(a.model, a.data)
+        print(table(out["summary"]))
+        if a.plot:
+            plot_paths(out, a.plot)
+            print(f"[velocity_estimator] paths -> {a.plot}")
+        if a.out:
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            a.out.write_text(json.dumps({k: v for k, v in out.items() if k != "paths"}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
