@@ -14,7 +14,8 @@ def test_tracker_options_from_a_params_file_and_the_command_line(tmp_path):
     from rcl_interfaces.srv import DescribeParameters, GetParameters
 
     yaml = tmp_path / "params.yaml"
-    yaml.write_text("tracker_node:\n  ros__parameters:\n    stale_periods: 7\n    controller: pd\n")
+    yaml.write_text("tracker_node:\n  ros__parameters:\n    stale_periods: 7\n    controller: pd\n"
+                    "    estimator: kinematic\n")
     with Graph(tmp_path / "logs") as g:
         g.start(python_module("tracker_node", "tracker_node.node", "--ros-args", "--params-file", str(yaml),
                               *ros_params(max_wall_factor=33.0)))
@@ -33,12 +34,14 @@ def test_tracker_options_from_a_params_file_and_the_command_line(tmp_path):
     d = desc.descriptors[0]
     assert d.read_only and "control periods" in d.description
     assert (d.integer_range[0].from_value, d.integer_range[0].to_value) == (1, 1000)
-    assert "controller 'pd-playback'" in "\n".join(log.lines)  # the node acted on the file's value
+    assert "controller 'pd-playback', pose estimate leg odometry + IMU (estimator:=kinematic)" in "\n".join(log.lines)
+    # the node acted on the file's values
 
 
 @pytest.mark.parametrize("params,needle", [
     ({"stale_periods": 0}, "stale_periods"),          # below its range
     ({"controller": "mpc"}, "'controller' is 'mpc'"),  # not one of the choices
+    ({"estimator": "nowhere.pt"}, "estimator:=nowhere.pt: velocity model nowhere.pt not found"),
 ])
 def test_a_bad_option_stops_the_node_naming_it(tmp_path, params, needle):
     with Graph(tmp_path / "logs") as g:

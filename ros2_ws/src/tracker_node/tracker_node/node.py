@@ -152,8 +152,11 @@ class TrackerNode(Node):
                                    callback_group=self.cb)
         self.create_service(UpdateReference, "/tracker/update_reference", self.on_update, callback_group=self.cb)
         self.control_node.create_timer(args.control_period, self.watchdog)
-        self.get_logger().info(f"tracker up: controller '{self.controller.name}', stale after "
-                               f"{args.stale_periods} x {args.control_period * 1e3:.0f} ms")
+        estimate = "leg odometry + IMU" + (" with the learned slip correction" if self.controller.odometry.velocity
+                                           is not None else "")
+        self.get_logger().info(f"tracker up: controller '{self.controller.name}', pose estimate {estimate} "
+                               f"(estimator:={args.estimator}), stale after {args.stale_periods} x "
+                               f"{args.control_period * 1e3:.0f} ms")
 
     # ------------------------------------------------------------------ action
     def on_goal(self, goal) -> GoalResponse:
