@@ -60,9 +60,6 @@ class StepResult:
     tracking_error: float
 
 
-ESTIMATORS = ("learned", "kinematic")
-
-
 def load_velocity_estimator(estimator: str | Path) -> VelocityModel | None:
     """"learned": the deployed velocity model; "kinematic": none (leg odometry alone); else a model's path."""
     if str(estimator) == "kinematic":
