@@ -51,11 +51,22 @@ def test_the_running_estimate_feeds_the_model_what_it_was_trained_on(held_out_wa
     deployed estimator sees the inputs it was fitted to; and it refuses an update without the model's inputs."""
     from training.tracker.velocity_estimator import rollout_features
 
+    import torch
+
+    from tracker_node.estimator import velocity_net
+
     vm = VelocityModel.from_checkpoint(deployed_velocity_estimator())
     r = _sensed_rollout(held_out_walks[0])
     f, xy_kin, _ = rollout_features(r)
     assert f.shape == (len(r["time"]), VELOCITY_FEATURES)
     v_batch = vm(feature_windows(f, vm.history))
+    # the estimator's numpy forward pass is the trained torch network's
+    ck = torch.load(deployed_velocity_estimator(), weights_only=True)
+    net = velocity_net(ck["history"] * VELOCITY_FEATURES, tuple(ck["hidden"]))
+    net.load_state_dict(ck["state_dict"])
+    x = (feature_windows(f, vm.history).reshape(len(f), -1).astype(np.float32) - vm.mean) / vm.std
+    with torch.no_grad():
+        assert np.allclose(v_batch, net(torch.from_numpy(x)).numpy(), atol=1e-4)
     kin = FootKinematics()
     odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, velocity=vm)
     odo.reset([0], r["root_pos"][:1], [float(yaw_from_wxyz(r["root_quat_wxyz"][0]))])

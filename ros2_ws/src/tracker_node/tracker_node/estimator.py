@@ -137,9 +137,11 @@ def feature_windows(f: np.ndarray, history: int) -> np.ndarray:
 @dataclass
 class VelocityModel:
     """The learned planar velocity (module docstring): a window of ``history`` ticks of `velocity_features`,
-    normalised by ``mean`` / ``std``, -> the pelvis's (forward, left) velocity in the IMU heading frame, m/s."""
+    normalised by ``mean`` / ``std``, -> the pelvis's (forward, left) velocity in the IMU heading frame, m/s.
+    ``layers``: the MLP's (weight, bias) pairs, ELU between them, run in numpy (one robot's tick is a few
+    matrix-vector products; torch's per-call overhead would be most of its cost)."""
 
-    net: object
+    layers: list
     mean: np.ndarray
     std: np.ndarray
     history: int
@@ -158,18 +160,20 @@ class VelocityModel:
             raise ValueError(f"{path}: trained on {ck.get('features')} features per tick, this estimator gives "
                              f"{VELOCITY_FEATURES}")
         net = velocity_net(ck["history"] * VELOCITY_FEATURES, tuple(ck["hidden"]))
-        net.load_state_dict(ck["state_dict"])
-        net.eval()
-        return cls(net, ck["mean"].numpy().astype(np.float32), ck["std"].numpy().astype(np.float32),
+        net.load_state_dict(ck["state_dict"])  # checks the shapes against the recorded architecture
+        layers = [(m.weight.detach().numpy().T.astype(np.float32).copy(), m.bias.detach().numpy().astype(np.float32))
+                  for m in net if isinstance(m, torch.nn.Linear)]
+        return cls(layers, ck["mean"].numpy().astype(np.float32), ck["std"].numpy().astype(np.float32),
                    int(ck["history"]), dict(ck.get("meta", {})))
 
     def __call__(self, window: np.ndarray) -> np.ndarray:
         """(M, history, VELOCITY_FEATURES) -> (M, 2) velocity in the heading frame."""
-        import torch
-
         x = (window.reshape(len(window), -1).astype(np.float32) - self.mean) / self.std
-        with torch.inference_mode():
-            return self.net(torch.from_numpy(x)).numpy().astype(np.float64)
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            if i < len(self.layers) - 1:
+                x = np.where(x > 0, x, np.expm1(np.minimum(x, 0.0)))  # ELU
+        return x.astype(np.float64)
 
 
 class LegOdometry:
