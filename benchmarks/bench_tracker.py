@@ -13,28 +13,26 @@ from tracker_node.policy import TrackerPolicy
 from tracker_node.reference import ReferenceBank
 
 
-def control_tick_us(estimator: str, ticks: int = 300) -> float:
+def control_tick_us(estimator: str) -> float:
     """Median wall time of one deployed control tick (`TrackingController.step`: the pose estimate, the observation,
-    the policy) on the simulated G1's sensed state, one thread."""
+    the policy) over one offline rollout of a synthetic reference (`tracker_node.offline.run_rollout`, no
+    randomisation or pushes), one thread."""
     from g1_sim_bridge.sim import G1Sim
     from styleg1_common.paths import deployed_tracker_policy
     from tracker_node.controller import TrackingController
+    from tracker_node.offline import RolloutConfig, run_rollout
 
-    sim = G1Sim()
-    ref = synthetic_reference(8.0)
     ctl = TrackingController.from_checkpoint(deployed_tracker_policy(), estimator)
-    sim.reset(ref.root_position[0], ref.frame_pose(0).root_quat_wxyz, ref.joint_positions[0], place_on_ground=True)
-    ctl.start(ref, sim.sim_time)
-    times = []
-    for _ in range(ticks):
-        st = sim.state()
+    times, step = [], ctl.step
+
+    def timed(*args, **kwargs):
         t0 = time.perf_counter()
-        res = ctl.step(st.sim_time, st.imu_quat_wxyz, st.imu_gyro, st.joint_pos, st.joint_vel, acc=st.imu_acc)
+        res = step(*args, **kwargs)
         times.append(time.perf_counter() - t0)
-        if res.done:
-            break
-        sim.set_targets(res.command.positions, kp=res.command.kp, kd=res.command.kd)
-        sim.advance(ctl.cfg.control_dt)
+        return res
+
+    ctl.step = timed
+    run_rollout(G1Sim(), ctl, synthetic_reference(8.0), seed=0, cfg=RolloutConfig(randomize=False, push_velocity=0.0))
     return float(np.median(times) * 1e6)
 
 

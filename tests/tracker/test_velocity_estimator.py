@@ -49,7 +49,7 @@ def test_the_running_estimate_feeds_the_model_what_it_was_trained_on(held_out_wa
     """On a simulated walk, the estimator's per-tick velocity (its rolling window of features) equals the model
     applied to the training path's windows of the same ticks (`rollout_features` + `feature_windows`), so the
     deployed estimator sees the inputs it was fitted to; and it refuses an update without the model's inputs."""
-    from training.tracker.velocity_estimator import rollout_features
+    from training.tracker.velocity_estimator import replay, rollout_features
 
     import torch
 
@@ -67,16 +67,12 @@ def test_the_running_estimate_feeds_the_model_what_it_was_trained_on(held_out_wa
     x = (feature_windows(f, vm.history).reshape(len(f), -1).astype(np.float32) - vm.mean) / vm.std
     with torch.no_grad():
         assert np.allclose(v_batch, net(torch.from_numpy(x)).numpy(), atol=1e-4)
-    kin = FootKinematics()
+    xy, f_running = replay(r, vm)  # the running estimator, tick by tick
+    assert np.allclose(f_running, f)
     odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, velocity=vm)
     odo.reset([0], r["root_pos"][:1], [float(yaw_from_wxyz(r["root_quat_wxyz"][0]))])
-    feet = kin.points_in_base(r["q"])
-    xy = []
-    for k in range(len(feet)):
-        odo.update(feet[k][None], r["quat_wxyz"][k][None], acc=r["acc"][k][None], gyro=r["gyro"][k][None],
-                   q=r["q"][k][None], dq=r["dq"][k][None])
-        xy.append(odo.xy[0].copy())
-    xy = np.asarray(xy)
+    feet = FootKinematics().points_in_base(r["q"][:1])
+    odo.update(feet, r["quat_wxyz"][:1], acc=r["acc"][:1], gyro=r["gyro"][:1], q=r["q"][:1], dq=r["dq"][:1])
     # the batch path: heading-frame velocity -> world (the IMU's yaw, then the estimate's yaw offset) -> integrated
     imu_yaw = yaw_from_wxyz(r["quat_wxyz"])
     v_w = heading_rotate(v_batch, imu_yaw)
@@ -86,7 +82,7 @@ def test_the_running_estimate_feeds_the_model_what_it_was_trained_on(held_out_wa
     assert np.allclose(xy, want, atol=1e-5)
     assert not np.allclose(xy, xy_kin, atol=1e-2)  # and it is not the kinematic estimate
     with pytest.raises(ValueError, match="needs acc, gyro, q and dq"):
-        odo.update(feet[0][None], r["quat_wxyz"][0][None], acc=r["acc"][0][None])
+        odo.update(feet, r["quat_wxyz"][:1], acc=r["acc"][:1])
 
 
 def test_the_learned_estimate_follows_held_out_walks_better_than_leg_odometry(held_out_walks):

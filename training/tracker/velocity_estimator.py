@@ -18,7 +18,7 @@ ticks as the running estimator fills them) and regresses the true planar pelvis 
 (MSE, AdamW, cosine learning rate); the checkpoint kept is the one with the lowest validation loss. **evaluate** integrates the model's
 velocity over each recorded rollout (open loop, from the true start pose, as the running estimator does) and prints
 per content cluster, against the kinematic leg odometry on the same ticks: the **scale** (the estimate's displacement
-projected on the true one, over the true displacement; 1 = no lag), the share of rollouts with the scale within
+over the true one, `styleg1_common.path`'s displacement ratio; 1 = no lag), the share of rollouts with the scale within
 +-5 %, the \\|heading\\| of the estimate's displacement against the true one and the estimate's end-point error per
 metre travelled (medians; rollouts travelling under 0.5 m left out), and over the rollouts that stay in place (the
 gestures) the **in-place drift**, the distance between the estimate's and the true end point. The closed-loop
@@ -36,7 +36,6 @@ from pathlib import Path
 import numpy as np
 
 SENSED = ("time", "quat_wxyz", "gyro", "q", "dq", "acc", "root_pos", "root_quat_wxyz")
-MIN_TRAVEL_M = 0.5
 
 _W: dict = {}
 
@@ -102,16 +101,16 @@ def load_rollouts(path: Path | list[Path]) -> list[dict]:
              **{k: arrays[k][a:b] for k in SENSED}} for i, (a, b) in enumerate(zip(np.r_[0, ends[:-1]], ends))]
 
 
-def rollout_features(r: dict, kinematics=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One recorded rollout -> per tick the velocity features (T, F), the kinematic estimate's xy (T, 2) and the
-    true planar velocity in the IMU heading frame (T, 2), all by the running estimator's code."""
-    from styleg1_common.geometry import yaw_from_wxyz
-    from tracker_node.estimator import FootKinematics, LegOdometry, heading_rotate
-
+def replay(r: dict, velocity=None, kinematics=None) -> tuple[np.ndarray, np.ndarray]:
+    """Run the robot's estimator (`LegOdometry`, with the velocity model ``velocity`` or without) over one recorded
+    rollout from its true start pose, tick by tick as the controller does -> the estimate's xy (T, 2) and the
+    velocity features of every tick (T, F)."""
     from g1_robot import CONTROL_PERIOD_S
+    from styleg1_common.geometry import yaw_from_wxyz
+    from tracker_node.estimator import FootKinematics, LegOdometry
 
     kin = kinematics or FootKinematics()
-    odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S)
+    odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, velocity=velocity)
     odo.keep_features = True
     odo.reset([0], r["root_pos"][:1], [float(yaw_from_wxyz(r["root_quat_wxyz"][0]))])
     feet = kin.points_in_base(r["q"])
@@ -121,9 +120,20 @@ def rollout_features(r: dict, kinematics=None) -> tuple[np.ndarray, np.ndarray, 
                    q=r["q"][k][None], dq=r["dq"][k][None])
         f.append(odo.last_features[0])
         xy.append(odo.xy[0].copy())
+    return np.asarray(xy), np.asarray(f)
+
+
+def rollout_features(r: dict, kinematics=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One recorded rollout -> per tick the velocity features (T, F), the kinematic estimate's xy (T, 2) and the
+    true planar velocity in the IMU heading frame (T, 2), all by the running estimator's code (`replay`)."""
+    from g1_robot import CONTROL_PERIOD_S
+    from styleg1_common.geometry import yaw_from_wxyz
+    from tracker_node.estimator import heading_rotate
+
+    xy, f = replay(r, None, kinematics)
     yaw = yaw_from_wxyz(r["quat_wxyz"])
     v = np.diff(r["root_pos"][:, :2], axis=0, prepend=r["root_pos"][:1, :2]) / CONTROL_PERIOD_S
-    return np.asarray(f), np.asarray(xy), heading_rotate(v, yaw, inverse=True)
+    return f, xy, heading_rotate(v, yaw, inverse=True)
 
 
 def dataset(rollouts: list[dict], history: int):
@@ -189,15 +199,16 @@ def train(data: Path | list[Path], val: Path | list[Path], out: Path, history: i
 
 
 def _path_scores(est: np.ndarray, true: np.ndarray) -> dict:
-    d_true, d_est = true[-1] - true[0], est[-1] - est[0]
-    dist = float(np.linalg.norm(d_true))
-    out = {"true_m": dist, "end_error_m": float(np.linalg.norm(d_est - d_true))}
-    if dist < MIN_TRAVEL_M:
+    """The estimate's path against the true one (`styleg1_common.path.path_following`, the figures every tracker
+    evaluation reports): scale = its displacement ratio; heading and end-point error only when the pelvis travels."""
+    from styleg1_common.path import TRAVELLING_M, path_following
+
+    p = path_following(true, est)
+    out = {"true_m": p["reference_displacement_m"], "end_error_m": p["end_point_error_m"]}
+    if p["reference_displacement_m"] < TRAVELLING_M:
         return out
-    u = d_true / dist
-    return {**out, "scale": float(u @ d_est / dist),
-            "heading_deg": float(np.degrees(np.arctan2(u[0] * d_est[1] - u[1] * d_est[0], u @ d_est))),
-            "end_error_per_m": float(np.linalg.norm(d_est - d_true) / dist)}
+    return {**out, "scale": p["displacement_ratio"], "heading_deg": p["heading_error_deg"],
+            "end_error_per_m": p["end_point_error_per_m"]}
 
 
 def evaluate(model: Path | None, data: Path | list[Path]) -> dict:
@@ -207,9 +218,7 @@ def evaluate(model: Path | None, data: Path | list[Path]) -> dict:
 
 def evaluate_rollouts(model: Path | None, rollouts: list[dict]) -> dict:
     """`evaluate` on rollouts in memory (`load_rollouts`' dicts: reference, cluster and the ``SENSED`` arrays)."""
-    from g1_robot import CONTROL_PERIOD_S
-    from styleg1_common.geometry import yaw_from_wxyz
-    from tracker_node.estimator import FootKinematics, LegOdometry, VelocityModel
+    from tracker_node.estimator import FootKinematics, VelocityModel
 
     vm = VelocityModel.from_checkpoint(model) if model else None
     names = ("kinematic", "learned") if vm is not None else ("kinematic",)
@@ -217,18 +226,11 @@ def evaluate_rollouts(model: Path | None, rollouts: list[dict]) -> dict:
     rows, paths = [], {}
     for r in rollouts:
         true = r["root_pos"][:, :2]
-        feet = kin.points_in_base(r["q"])
         ests = {}
         for name in names:
-            odo = LegOdometry(1, control_dt=CONTROL_PERIOD_S, velocity=vm if name == "learned" else None)
-            odo.reset([0], r["root_pos"][:1], [float(yaw_from_wxyz(r["root_quat_wxyz"][0]))])
-            xy = []
-            for k in range(len(feet)):
-                odo.update(feet[k][None], r["quat_wxyz"][k][None], acc=r["acc"][k][None], gyro=r["gyro"][k][None],
-                           q=r["q"][k][None], dq=r["dq"][k][None])
-                xy.append(odo.xy[0].copy())
-            ests[name] = _path_scores(np.asarray(xy), true)
-            paths.setdefault(r["reference"], {"true": true})[name] = np.asarray(xy)
+            xy, _ = replay(r, vm if name == "learned" else None, kin)
+            ests[name] = _path_scores(xy, true)
+            paths.setdefault(r["reference"], {"true": true})[name] = xy
         rows.append({"reference": r["reference"], "cluster": r["cluster"], **ests})
     summary = {}
     for c in sorted({r["cluster"] for r in rows}) + ["all"]:

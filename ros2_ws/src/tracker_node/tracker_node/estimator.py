@@ -244,8 +244,7 @@ class LegOdometry:
         d = feet_w - self.prev_feet[ids]
         sx, sy = -np.sum(w * d[..., 0], -1), -np.sum(w * d[..., 1], -1)
         # from the IMU's world frame into the estimate's (the start pose's): rotate by the yaw offset
-        c, sn = np.cos(self.yaw_offset[ids]), np.sin(self.yaw_offset[ids])
-        step = np.stack([c * sx - sn * sy, sn * sx + c * sy], -1)
+        step = heading_rotate(np.stack([sx, sy], -1), self.yaw_offset[ids])
         if self.velocity is not None or self.keep_features:
             if acc is None or gyro is None or q is None or dq is None:
                 raise ValueError("the learned velocity estimate needs acc, gyro, q and dq on every update")
@@ -258,8 +257,7 @@ class LegOdometry:
             win[new] = f[new, None, :]              # a fresh window repeats its first tick
             win = np.concatenate([win[:, 1:], f[:, None]], 1)
             self.window[ids] = win
-            v = heading_rotate(self.velocity(win), imu_yaw)
-            step = np.stack([c * v[:, 0] - sn * v[:, 1], sn * v[:, 0] + c * v[:, 1]], -1) * self.dt
+            step = heading_rotate(self.velocity(win), imu_yaw + self.yaw_offset[ids]) * self.dt
         elif acc is not None:
             lo, hi = self.flight_g
             k = np.clip((np.linalg.norm(acc, axis=-1) / 9.81 - lo) / (hi - lo), 0.0, 1.0)[:, None]
