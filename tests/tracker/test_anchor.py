@@ -151,6 +151,22 @@ def test_the_training_env_observes_the_path_from_the_estimate_and_rewards_the_tr
     assert drift.max() < 0.05, drift  # standing and squatting in place: the estimate stays with the pelvis
 
 
+def test_the_training_env_ends_an_episode_that_strays_from_the_path():
+    """``EnvConfig.anchor_error``: an environment whose true pelvis is moved 0.5 m off the reference's ends its episode
+    on the next step when the bound is 0.3 m, and not when it is off (0) or 1 m; the others play on."""
+    from dataclasses import replace
+
+    from training.tracker.env import EnvConfig, TrackingEnv
+
+    ref = synthetic_reference(3.0)
+    for bound, ended in ((0.3, True), (1.0, False), (0.0, False)):
+        env = TrackingEnv(ReferenceBank([ref]), replace(EnvConfig(num_envs=3, randomize=False, push_velocity=0.0,
+                                                                  start_noise_joint=0.0), anchor_error=bound))
+        env.sim.qpos[1, 0] += 0.5  # environment 1 displaced forward by 0.5 m
+        _, _, done, truncated, info = env.step(np.zeros((3, 29)))
+        assert list(info["terminated"]) == [False, ended, False], (bound, info["terminated"])
+
+
 ANCHOR_WALKS = ("dataset-2_walk_active_006", "dataset-2_walk_active_009", "dataset-2_walk_elderly_002",
                 "dataset-2_walk_elderly_007", "dataset-2_walk_exhausted_001", "dataset-2_walk_exhausted_012")
 

@@ -4,7 +4,7 @@ Same model builder, PD law, gains, torque limits and armature as the bridge; phy
 substeps per 50 Hz policy step and box feet for speed (evaluation re-checks at 1 kHz with capsule feet).
 Rewards are the paper's appendix table (weights and scales as given, `rewards.py`); starts on random reference frames
 with failure-weighted sampling over 1 s bins; terminations on root-height and end-effector height error
-and tilt mismatch; velocity pushes and seeded per-environment randomisation drawn from the bridge's own
+and tilt mismatch (optionally on the pelvis's horizontal distance from the reference's, ``anchor_error``); velocity pushes and seeded per-environment randomisation drawn from the bridge's own
 `RandomizationRanges`: foot friction, mass, inertia, motor strength, joint friction, command latency and
 sensor noise (without the bridge's latency, measured on the test walks without pushes, a policy lost 10 points of
 success). A policy that observes the anchor (``PolicyConfig.anchor``) gets its own position from the robot's state
@@ -40,6 +40,8 @@ class EnvConfig:
     root_height_error: float = 0.25     # m, termination
     ee_height_error: float = 0.25       # m, termination (feet and hands)
     tilt_error: float = 0.8             # |gravity_b - gravity_b_ref| termination (BeyondMimic-like)
+    anchor_error: float = 0.0           # m, termination on the true horizontal pelvis distance from the reference's
+                                        # (PHC / OmniH2O-like; 0 = off): falling behind or straying ends the episode
     start_noise_joint: float = 0.05     # rad
     push_interval_s: tuple[float, float] = (1.0, 3.0)
     push_velocity: float = 0.5          # m/s, max horizontal velocity push
@@ -243,5 +245,7 @@ class TrackingEnv:
                      (ee_world_dz > self.cfg.ee_height_error) | \
                      (np.linalg.norm(g - g_ref, axis=-1) > self.cfg.tilt_error) | \
                      ~np.isfinite(qp).all(-1)
+        if self.cfg.anchor_error > 0.0:
+            terminated |= np.linalg.norm(qp[:, 0:2] - pos_ref[:, :2], axis=-1) > self.cfg.anchor_error
         rew, terms = reward(sample, terminated, self.cfg.rewards)
         return rew, terms, terminated

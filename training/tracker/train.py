@@ -124,10 +124,12 @@ def plot_curves(csv_path: Path, png: Path) -> None:
 def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, nthread: int = 2,
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
-          log=print, reset_std: float | None = None, init: Path | None = None, critic_warmup: int = 0) -> dict:
+          log=print, reset_std: float | None = None, init: Path | None = None, critic_warmup: int = 0,
+          anchor_weights: tuple[float, float] | None = None) -> dict:
     """PPO on ``refs`` into ``out`` (resumed from its checkpoint.pt); ``critic_warmup``: the run's first iterations
     train the value function alone (at lr 1e-3), for a warm start whose critic does not know the policy (a DAgger
-    student's critic was never trained: PPO on its advantages degraded the policy's tracking)."""
+    student's critic was never trained: PPO on its advantages degraded the policy's tracking); ``anchor_weights``:
+    the anchor position and heading terms' weights (``RewardWeights.anchored``) for an anchor-observing policy."""
     d = distributed.init(device or device_default())
     device = distributed.device_for(device or device_default())
     main_rank = d.is_main
@@ -140,7 +142,7 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
     # each rank its own environments: a seed of its own (rank 0 = the single-process run)
     env_cfg = EnvConfig(num_envs=num_envs, nthread=nthread, seed=seed + 1000 * d.rank, policy=policy_cfg)
     if policy_cfg.anchor:  # the path is rewarded where it is observed
-        env_cfg = replace(env_cfg, rewards=RewardWeights.anchored())
+        env_cfg = replace(env_cfg, rewards=RewardWeights.anchored(*(anchor_weights or ())))
     env_cfg = replace(env_cfg, **(env_overrides or {}))
     env = TrackingEnv(bank, env_cfg)
     policy = TrackerPolicy(policy_cfg)
@@ -257,6 +259,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--anchor", action="store_true",
                     help="observe the anchor (path and heading) error from the leg-odometry estimate and reward the "
                          "true path (tracker_node.policy, training.tracker.rewards.RewardWeights.anchored)")
+    ap.add_argument("--anchor-weights", type=float, nargs=2, default=None, metavar=("POS", "HEADING"),
+                    help="with --anchor: the anchor position and heading reward weights (default 0.12 0.08; the "
+                         "paper's terms are scaled so that all weights sum to 1)")
+    ap.add_argument("--anchor-termination", type=float, default=0.0, metavar="M",
+                    help="end an episode when the true pelvis is more than M metres (horizontal) from the "
+                         "reference's (0: off)")
     ap.add_argument("--device", default=None)
     ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
     ap.add_argument("--critic-warmup", type=int, default=0,
@@ -267,6 +275,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extra-refs", type=Path, nargs="*", default=[],
                     help="more reference folders used whole (no split filter), e.g. generated stylized references")
     args = ap.parse_args(argv)
+    if args.anchor_weights and not args.anchor:
+        ap.error("--anchor-weights needs --anchor (the anchor terms reward an anchor-observing policy)")
+    if args.anchor_weights and (min(args.anchor_weights) < 0 or sum(args.anchor_weights) >= 1):
+        ap.error(f"--anchor-weights {args.anchor_weights}: non-negative, summing to less than 1")
+    if args.anchor_termination < 0:
+        ap.error(f"--anchor-termination {args.anchor_termination}: a distance in metres, 0 for off")
     if args.content_cluster:
         from training.tracker.clusters import CONTENT_CLUSTERS
 
@@ -287,7 +301,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"[tracker] {len(refs)} references, {sum(r.duration for r in refs):.0f} s in total")
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
                  PolicyConfig(use_preview=not args.no_preview, anchor=args.anchor), device=args.device, reset_std=args.reset_std,
-                 init=args.init, critic_warmup=args.critic_warmup)
+                 init=args.init, critic_warmup=args.critic_warmup, anchor_weights=args.anchor_weights,
+                 env_overrides={"anchor_error": args.anchor_termination} if args.anchor_termination else None)
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
     return 0
 
