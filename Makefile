@@ -167,8 +167,9 @@ evaluate-tracker-walks: references
 		--split models/eval/split.json:test --contents walk walk-turn-left walk-turn-right \
 		--rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval.json
 
-# the shipped generator (scripts/train_generator.sh): time-aligned VAE, the five denoisers, the library;
-# GEN_VAE_STEPS / GEN_STEPS more steps resume each from its state
+# the shipped generator (scripts/train_generator.sh): time-aligned VAE, the five denoisers in their stages (base,
+# style, the served one averaged), the library; GEN_VAE_STEPS / GEN_STEPS / GEN_STYLE_STEPS / GEN_AVG_STEPS more steps
+# resume each from its state
 train-generator: setup
 	@bash scripts/train_generator.sh
 

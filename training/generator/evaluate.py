@@ -154,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=None, help="DDIM schedule length (default: the sampler's)")
     ap.add_argument("--sampler", choices=SAMPLER_NAMES, default="content",
                     help="content: the node's sampler (style_gen_node.pipeline.PRODUCT_SAMPLER: from the content at "
-                         "0.75, to 0.05 below lambda 0.25, weight 2 lambda, rigid skeleton, foot lock); content-unlocked: "
+                         "0.75, to 0.05 below lambda 0.25, weight 2.25 lambda, smoothing, rigid skeleton, foot lock); "
+                         "content-unlocked: "
                          "from 0.75 at every lambda, as decoded (no rigid skeleton, no foot lock); noise: DDIM from pure "
                          "noise, weight lambda (the paper's sampler)")
     ap.add_argument("--seed", type=int, default=0)

@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         xe = index.data(ex).features[:a.frames]
         from style_gen_node.pipeline import PRODUCT_SAMPLER
 
-        # as the node serves it (its sampler: from the content at 0.75, weight 2 lambda)
+        # as the node serves it (its sampler: from the content at 0.75, weight 2.25 lambda)
         _, j = bundle.stylize(bundle.normalize(xc)[None], bundle.style_embedding(bundle.normalize(xe))[None],
                               a.guidance, 0, PRODUCT_SAMPLER)
         clips = [F.joints_from_features(xc), F.joints_from_features(xe),

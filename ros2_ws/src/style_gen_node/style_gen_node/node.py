@@ -56,8 +56,8 @@ class GenOptions:
                                 lo=1, hi=1000)
     sampler_start: float = option(PRODUCT_SAMPLER.start, "start from the content's latent noised to this fraction of "
                                   "the schedule (0: pure noise, the paper's sampler)", lo=0.0, hi=0.99)
-    guidance_gain: float = option(PRODUCT_SAMPLER.guidance_gain, "guidance weight per unit of lambda (2 with the "
-                                  "content start, 1 from pure noise)", lo=0.0, hi=10.0)
+    guidance_gain: float = option(PRODUCT_SAMPLER.guidance_gain, "guidance weight per unit of lambda (2.25 with "
+                                  "the content start, 1 from pure noise)", lo=0.0, hi=10.0)
     foot_lock: bool = option(PRODUCT_SAMPLER.foot_lock, "pin each stance foot where it lands (legs re-solved by "
                              "two-bone IK; FSF 0.0061 -> 0.0001 on validation at unchanged style, "
                              "reports/evaluation/report.md)")

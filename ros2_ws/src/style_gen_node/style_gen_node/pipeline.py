@@ -42,8 +42,9 @@ class Sampler:
     measured on the dataset-2 validation protocol, the motion's quality is decided at high noise, where the
     denoiser leans on the trajectory alone, and starting there from real motion lowers FMD 836 -> 659 and FSF
     0.0071 -> 0.0061 at equal or better SRA / CRA (reports/evaluation/report.md, the sampler's lever table). Starting from
-    the content keeps more of it, so the guidance weight is ``guidance_gain`` x lambda (2, chosen on validation so
-    that lambda = 1 transfers the style as the pure-noise sampler did: SRA 79 vs 71 %). ``steps`` is the schedule's
+    the content keeps more of it, so the guidance weight is ``guidance_gain`` x lambda (2.25, chosen on validation
+    for the served, weight-averaged denoiser: at lambda 1 SRA 85 %, leakage 10 %, CRA 88 %, where gain 2 gave 73 %,
+    19 %, 90 %; reports/evaluation/report.md, "Realism by stage"). ``steps`` is the schedule's
     length; from ``start`` = 0.75 a 10-step schedule runs 8 steps (as good as 20 there: same SRA / CRA / FMD).
 
     ``foot_lock`` pins each stance foot where it landed (``human_motion.foot_lock``: legs only, by two-bone IK,
@@ -71,7 +72,7 @@ class Sampler:
 
     steps: int = 10
     start: float = 0.75          # 0: pure noise (the paper's sampler)
-    guidance_gain: float = 2.0   # guidance weight = gain x lambda
+    guidance_gain: float = 2.25  # guidance weight = gain x lambda
     foot_lock: bool = True
     rigid: bool = True
     start_min: float = 0.05      # the start at lambda 0 (0 < start_min <= start)

@@ -42,7 +42,7 @@ class ServiceConfig:
     allowed_roots: list[Path] = field(default_factory=lambda: [data_root(), repo_root()])
     max_intensity: float = 5.0
     max_steps: int = 1000
-    # how lambda becomes a sampling run (pipeline.Sampler: start from the content at 0.75, weight 2 lambda, a
+    # how lambda becomes a sampling run (pipeline.Sampler: start from the content at 0.75, weight 2.25 lambda, a
     # 10-step schedule); a request's steps = 0 takes the sampler's
     sampler: Sampler = PRODUCT_SAMPLER
     min_content_s: float = 1.0
