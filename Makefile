@@ -7,7 +7,7 @@ PYTEST_ARGS ?=
 .PHONY: soak
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
-	train-content-experts distill-content distill-anchor evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts \
+	train-content-experts distill-content distill-anchor evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts train-anchor-run-path \
 	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot velocity-estimator
 
 help:
@@ -100,6 +100,12 @@ train-anchor-experts: references
 		--out models/tracker/anchor_experts/run && \
 		$(ANCHOR_TRAIN) --content-cluster gesture --init models/tracker/content_experts/gesture/checkpoint.pt \
 		--out models/tracker/anchor_experts/gesture
+
+# the run expert on its path (not deployed yet): the run anchor expert fine-tuned with the anchor position weight 0.2
+# and an episode ended when the pelvis is 1 m off the reference's; resumed from its checkpoint, ANCHOR_ITERS more
+train-anchor-run-path: references
+	@$(ENV) && $(ANCHOR_TRAIN) --content-cluster run --init models/tracker/anchor_experts/run/checkpoint.pt \
+		--anchor-weights 0.2 0.08 --anchor-termination 1.0 --out models/tracker/anchor_experts/run_path
 
 # the deployed policy: DAgger from the anchor experts (walk, run) and the gesture content expert (no anchor: it reads the
 # student's observation without the anchor block) into one anchor-observing student, warm-started from the walk
