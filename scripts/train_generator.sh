@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduce the shipped generator (make train-generator): the time-aligned VAE, the style encoder when it is
-# missing, the five denoisers of the evaluation in their stages (models/MODELS.md, "Denoiser"), then the library:
+# missing, the five denoisers of the evaluation in their stages (models/MODELS.md, "Full denoiser"), then the library:
 #   1. base: GEN_STEPS (3000) steps from scratch, half the items paired;
 #   2. style: from each base checkpoint, every item paired plus the style loss (weight 3, 4000 steps; the
 #      no_contact / no_smooth ablations: weight 1, 1000 steps);
