@@ -3,13 +3,13 @@
 Same model builder, PD law, gains, torque limits and armature as the bridge; physics at 200 Hz with 4
 substeps per 50 Hz policy step and box feet for speed (evaluation re-checks at 1 kHz with capsule feet).
 Rewards are the paper's appendix table (weights and scales as given, `rewards.py`); starts on random reference frames
-with failure-weighted sampling over 1 s bins; terminations on root-height and end-effector height error
-and tilt mismatch (optionally on the pelvis's horizontal distance from the reference's, ``anchor_error``);
-velocity pushes and seeded per-environment randomisation drawn from the bridge's own `RandomizationRanges`: foot
-friction, mass, inertia, motor strength, joint friction, command latency and sensor noise (without the bridge's latency, measured on the test walks without pushes, a policy lost 10 points of
-success). A policy that observes the anchor (``PolicyConfig.anchor``) gets its own position from the robot's state
-estimate (``tracker_node.estimator.LegOdometry``, run here on the simulated, noisy sensors as on the robot) and is
-rewarded for the true pelvis path (``RewardWeights.anchored``).
+with failure-weighted sampling over 1 s bins; terminations on root-height and end-effector height error and tilt
+mismatch (optionally on the pelvis's horizontal distance from the reference's, ``anchor_error``); velocity pushes and
+seeded per-environment randomisation drawn from the bridge's own `RandomizationRanges`: foot friction, mass, inertia,
+motor strength, joint friction, command latency and sensor noise (without the bridge's latency, measured on the test
+walks without pushes, a policy lost 10 points of success). A policy that observes the anchor (``PolicyConfig.anchor``)
+gets its own position from the robot's state estimate (``tracker_node.estimator.LegOdometry``, run here on the
+simulated, noisy sensors as on the robot) and is rewarded for the true pelvis path (``RewardWeights.anchored``).
 """
 from __future__ import annotations
 
