@@ -46,20 +46,19 @@ averaged() {
 }
 
 # run "stage config" jobs two at a time, one thread each, the next starting as soon as a slot frees up
+declare -A running=()
+reap() {  # wait for one running job; stop the chain, naming its log, if it failed
+    local done_pid
+    wait -n -p done_pid || { echo "train_generator: $LOGS/${running[$done_pid]}.log failed" >&2; exit 1; }
+    tail -n 1 "$LOGS/${running[$done_pid]}.log"; unset "running[$done_pid]"
+}
 pool() {
-    declare -A running=()
-    local job done_pid
+    local job
     for job in "$@"; do
-        if [ "${#running[@]}" -ge 2 ]; then
-            wait -n -p done_pid || { echo "train_generator: $LOGS/${running[$done_pid]}.log failed" >&2; exit 1; }
-            tail -n 1 "$LOGS/${running[$done_pid]}.log"; unset "running[$done_pid]"
-        fi
+        [ "${#running[@]}" -lt 2 ] || reap
         $job > "$LOGS/${job// /_}.log" 2>&1 & running[$!]=${job// /_}
     done
-    while [ "${#running[@]}" -gt 0 ]; do
-        wait -n -p done_pid || { echo "train_generator: $LOGS/${running[$done_pid]}.log failed" >&2; exit 1; }
-        tail -n 1 "$LOGS/${running[$done_pid]}.log"; unset "running[$done_pid]"
-    done
+    while [ "${#running[@]}" -gt 0 ]; do reap; done
 }
 pool "base full" "base no_both" "base no_contact" "base no_smooth" "base mcm_ldm"
 # the full denoiser's style stage first, so that its averaged stage can run beside the ablations' style stages

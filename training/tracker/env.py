@@ -27,7 +27,7 @@ from styleg1_common.geometry import (gravity_in_base_wxyz, quat_mul, quat_to_mat
 from tracker_node.estimator import LegOdometry, sole_points
 from tracker_node.policy import PolicyConfig, ProprioHistory, action_to_target, assemble, proprio_frame
 from tracker_node.reference import ReferenceBank
-from training.tracker.rewards import RewardWeights, TrackingSample, reward
+from training.tracker.rewards import ERRORS, RewardWeights, TrackingSample, reward
 
 @dataclass(frozen=True)
 class EnvConfig:
@@ -245,7 +245,7 @@ class TrackingEnv:
                      (ee_world_dz > self.cfg.ee_height_error) | \
                      (np.linalg.norm(g - g_ref, axis=-1) > self.cfg.tilt_error) | \
                      ~np.isfinite(qp).all(-1)
-        if self.cfg.anchor_error > 0.0:
-            terminated |= np.linalg.norm(qp[:, 0:2] - pos_ref[:, :2], axis=-1) > self.cfg.anchor_error
+        if self.cfg.anchor_error > 0.0:  # the anchor_pos reward term's own error (squared horizontal distance)
+            terminated |= ERRORS["anchor_pos"](sample) > self.cfg.anchor_error ** 2
         rew, terms = reward(sample, terminated, self.cfg.rewards)
         return rew, terms, terminated
