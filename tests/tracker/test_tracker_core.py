@@ -353,6 +353,25 @@ def test_a_resumed_run_drops_the_curve_rows_it_runs_again(tmp_path):
     assert truncate_curves(csv, 20) == 0 and truncate_curves(tmp_path / "none.csv", 3) == 0
 
 
+def test_generated_references_are_restricted_to_the_run_contents(tmp_path, ref):
+    """An expert of one content cluster trains on that cluster's generated clips only (they have no split)."""
+    from training.tracker.train import training_references
+
+    real, gen = tmp_path / "real", tmp_path / "gen"
+    real.mkdir(), gen.mkdir()
+    for stem in ("dataset-2_run_active_001", "dataset-2_walk_active_001", "dataset-2_run_proud_002"):
+        ref.save(real / f"{stem}.npz")
+    for stem in ("gen-dataset-2_run_active_001-elderly-g1-0", "gen-dataset-2_walk_proud_003-active-g0.5-0",
+                 "gen-dataset-2_bow_normal_001-proud-g1-0"):
+        ref.save(gen / f"{stem}.npz")
+    split = tmp_path / "split.json"
+    split.write_text(json.dumps({"splits": {"train": ["dataset-2_run_active_001", "dataset-2_walk_active_001"]}}))
+    refs, skipped = training_references([real], [gen], split=f"{split}:train", contents=["run", "dash"])
+    assert sorted(r.reference_id for r in refs) == [ref.reference_id] * 2 and not skipped
+    loaded = [training_references([real], [gen], split=f"{split}:train", contents=c)[0] for c in (["run"], None)]
+    assert [len(x) for x in loaded] == [2, 5]  # 1 + 1 run clips; unrestricted: 2 real of the split + 3 generated
+
+
 def test_env_randomises_as_the_bridge_does(ref):
     """The training env draws from the bridge's own ranges: latency, joint friction, inertia, sensor noise."""
     from g1_sim_bridge.randomization import RandomizationRanges

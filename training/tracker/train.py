@@ -70,6 +70,20 @@ def load_references(paths: list[Path], names: list[str] | None = None, skip_infe
     return refs, skipped
 
 
+def training_references(refs: list[Path], extra: list[Path], names: list[str] | None = None, split: str | None = None,
+                        contents: list[str] | None = None, clusters: list[str] | None = None
+                        ) -> tuple[list[G1Reference], list[str]]:
+    """A run's references: ``refs`` restricted to the split, names, contents and clusters, plus the ``extra``
+    folders (generated references: no split of their own) restricted to the same contents and clusters, so an
+    expert of one content cluster sees only that cluster's generated clips too."""
+    out, skipped = load_references(refs, names, split=split, contents=contents, clusters=clusters)
+    if extra:
+        more, sk = load_references(extra, contents=contents, clusters=clusters)
+        print(f"[tracker] + {len(more)} references from {[str(p) for p in extra]}")
+        out, skipped = out + more, skipped + sk
+    return out, skipped
+
+
 def truncate_curves(csv_path: Path, iteration: int) -> int:
     """Drop the rows after ``iteration`` (the checkpoint a run resumes from): a run ended between two saves
     logged iterations it will run again. Returns how many rows were dropped."""
@@ -273,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--init", type=Path, default=None,
                     help="warm start from another run's checkpoint.pt / policy.pt when --out has no checkpoint")
     ap.add_argument("--extra-refs", type=Path, nargs="*", default=[],
-                    help="more reference folders used whole (no split filter), e.g. generated stylized references")
+                    help="more reference folders (no split filter; --contents / --content-cluster / --clusters apply), "
+                         "e.g. generated stylized references")
     args = ap.parse_args(argv)
     if args.anchor_weights and not args.anchor:
         ap.error("--anchor-weights needs --anchor (the anchor terms reward an anchor-observing policy)")
@@ -287,12 +302,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.content_cluster not in CONTENT_CLUSTERS:
             ap.error(f"--content-cluster {args.content_cluster!r}: one of {sorted(CONTENT_CLUSTERS)}")
         args.contents = [*(args.contents or []), *CONTENT_CLUSTERS[args.content_cluster]]
-    refs, skipped = load_references(args.refs, args.names, split=args.split, contents=args.contents,
-                                    clusters=args.clusters)
-    if args.extra_refs:
-        more, sk = load_references(args.extra_refs, clusters=args.clusters)
-        print(f"[tracker] + {len(more)} references from {[str(p) for p in args.extra_refs]}")
-        refs, skipped = refs + more, skipped + sk
+    refs, skipped = training_references(args.refs, args.extra_refs, args.names, args.split, args.contents,
+                                        args.clusters)
     for s in skipped:
         print(f"[tracker] skipping infeasible reference {s}")
     if not refs:
