@@ -31,7 +31,7 @@ import torch
 from training import distributed
 from training.tracker.clusters import cluster_for_experts
 from training.tracker.env import EnvConfig, TrackingEnv
-from training.tracker.train import load_references, plot_panels, truncate_curves
+from training.tracker.train import plot_panels, training_references, truncate_curves
 from tracker_node.policy import PolicyConfig, TrackerPolicy, load_policy, save_policy, warm_start
 from tracker_node.reference import ReferenceBank
 
@@ -212,9 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=10)
     a = ap.parse_args(argv)
-    refs, skipped = load_references(a.refs, split=a.split, contents=a.contents)
-    if a.extra_refs:
-        refs += load_references(a.extra_refs)[0]
+    refs, skipped = training_references(a.refs, a.extra_refs, split=a.split, contents=a.contents)
+    for s in skipped:
+        print(f"[distill] skipping infeasible reference {s}")
     if not refs:
         print("[distill] no references", file=sys.stderr)
         return 2
