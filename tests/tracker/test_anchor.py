@@ -124,10 +124,12 @@ def test_a_policy_grown_by_the_anchor_block_acts_as_the_one_it_came_from():
         assemble(ProprioHistory(1, 3), np.zeros((1, 10, 36)), new.cfg)
 
 
-def test_the_training_env_observes_the_path_from_the_estimate_and_rewards_the_true_path():
+@pytest.mark.parametrize("estimator", ["kinematic", "learned"])
+def test_the_training_env_observes_the_path_from_the_estimate_and_rewards_the_true_path(estimator):
     """A policy with the anchor block in the training environment: its observation carries the block, computed from
-    the leg-odometry estimate run on the simulated sensors (starting on the reference: no error), and the reward has
-    the anchor terms; the estimate follows the simulated pelvis while the robot plays the reference."""
+    the pose estimate run on the simulated sensors (leg odometry alone, or with the deployed slip correction as the
+    robot runs it; starting on the reference: no error), and the reward has the anchor terms; the estimate follows
+    the simulated pelvis while the robot plays the reference."""
     from dataclasses import replace
 
     from training.tracker.env import EnvConfig, TrackingEnv
@@ -136,8 +138,9 @@ def test_the_training_env_observes_the_path_from_the_estimate_and_rewards_the_tr
     ref = synthetic_reference(3.0)
     pcfg = PolicyConfig(anchor=True)
     env = TrackingEnv(ReferenceBank([ref]), replace(EnvConfig(num_envs=4, randomize=False, push_velocity=0.0,
-                                                              start_noise_joint=0.0, policy=pcfg),
+                                                              start_noise_joint=0.0, policy=pcfg, estimator=estimator),
                                                     rewards=RewardWeights.anchored()))
+    assert (env.odometry.velocity is not None) == (estimator == "learned")
     obs = env.observe()
     assert obs.shape == (4, pcfg.obs_dim)
     block = obs[:, pcfg.proprio_dim + pcfg.preview_dim:].reshape(4, ANCHOR_INSTANTS, ANCHOR_FEATURES)
@@ -148,7 +151,11 @@ def test_the_training_env_observes_the_path_from_the_estimate_and_rewards_the_tr
         terms = info["terms"]
     assert {"anchor_pos", "anchor_heading"} <= set(terms) and terms["anchor_pos"] > 0.9, terms
     drift = np.linalg.norm(env.odometry.xy - env.sim.qpos[:, 0:2], axis=-1)
-    assert drift.max() < 0.05, drift  # standing and squatting in place: the estimate stays with the pelvis
+    # standing and squatting in place: the estimate stays with the pelvis. The slip correction was fitted on the
+    # evaluation's physics (1 kHz, capsule feet), not the training env's box feet: on this synthetic squat it drifts
+    # ~0.1 m in 0.5 s (on the training split's gestures in this env, end drift median 0.04 m against 0.02 m for leg
+    # odometry alone; on its walks it reads 0.95 of the true displacement against 0.85)
+    assert drift.max() < (0.05 if estimator == "kinematic" else 0.15), drift
 
 
 def test_the_training_env_ends_an_episode_that_strays_from_the_path():

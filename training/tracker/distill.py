@@ -75,7 +75,7 @@ def plot(csv_path: Path, png: Path) -> None:
 def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_envs: int = 192, steps: int = 24,
             init: Path | None = None, beta0: float = 0.5, beta_decay: float = 0.99, buffer: int = 60000,
             batch: int = 1024, updates: int = 8, lr: float = 1e-4, seed: int = 0, save_every: int = 10,
-            log=print) -> dict:
+            log=print, estimator: str = "kinematic") -> dict:
     d = distributed.init("cpu")  # under torchrun: each rank its own environments, gradients averaged
     if not d.is_main:
         log = lambda *_a, **_k: None  # noqa: E731 - rank 0 alone logs and writes
@@ -92,7 +92,8 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
     pcfg = student_config(experts)
     expert_dims = {c: experts[c].cfg.obs_dim for c in names}
     bank = ReferenceBank(refs)
-    env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=1, seed=seed + 1000 * d.rank, policy=pcfg))
+    env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=1, seed=seed + 1000 * d.rank, policy=pcfg,
+                                      estimator=estimator))
     student = TrackerPolicy(pcfg)
     opt = torch.optim.Adam(student.parameters(), lr=lr)
     rng = np.random.default_rng([seed, d.rank] if d.enabled else seed)
@@ -118,7 +119,8 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         (out / "config.json").write_text(json.dumps({"ranks": d.world,
         "experts": {c: int((ref_cluster == names.index(c)).sum()) for c in names}, "references": bank.names,
         "anchor": pcfg.anchor, "num_envs": num_envs, "steps": steps, "init": str(init) if init else None, "beta0": beta0,
-        "beta_decay": beta_decay, "buffer": buffer, "batch": batch, "updates": updates, "lr": lr, "seed": seed},
+        "beta_decay": beta_decay, "buffer": buffer, "batch": batch, "updates": updates, "lr": lr, "seed": seed,
+        "estimator": estimator},
             indent=2))
     obs_dim = pcfg.obs_dim
     buf_obs = np.zeros((buffer, obs_dim), np.float32)
@@ -211,6 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr", type=float, default=1e-4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save-every", type=int, default=10)
+    ap.add_argument("--estimator", default="kinematic",
+                    help="the anchor's pose estimate in the training environment: kinematic (leg odometry alone), "
+                         "learned (the deployed slip correction, as the robot runs it) or a velocity model's path")
     a = ap.parse_args(argv)
     refs, skipped = training_references(a.refs, a.extra_refs, split=a.split, contents=a.contents)
     for s in skipped:
@@ -227,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"[distill] {len(refs)} references, experts {sorted(experts)}")
     last = distill(refs, experts, a.out, a.iters, a.num_envs, a.steps, a.init, a.beta0, a.beta_decay, a.buffer,
-                   lr=a.lr, seed=a.seed, save_every=a.save_every)
+                   lr=a.lr, seed=a.seed, save_every=a.save_every, estimator=a.estimator)
     print(json.dumps(last))
     return 0
 

@@ -24,6 +24,7 @@ from g1_sim_bridge.batch import BatchConfig, G1Batch
 from g1_sim_bridge.randomization import RandomizationRanges
 from styleg1_common.geometry import (gravity_in_base_wxyz, quat_mul, quat_to_matrix_wxyz, random_small_rotation,
                                      rpy_from_wxyz, xyzw_to_wxyz, yaw_frame_wxyz, yaw_from_wxyz)
+from tracker_node.controller import load_velocity_estimator
 from tracker_node.estimator import LegOdometry, sole_points
 from tracker_node.policy import PolicyConfig, ProprioHistory, action_to_target, assemble, proprio_frame
 from tracker_node.reference import ReferenceBank
@@ -47,6 +48,9 @@ class EnvConfig:
     push_velocity: float = 0.5          # m/s, max horizontal velocity push
     randomize: bool = True
     ranges: RandomizationRanges = RandomizationRanges()  # the bridge's table: friction, mass, latency, noise...
+    estimator: str = "kinematic"        # the anchor's pose estimate (`tracker_node.controller.load_velocity_estimator`):
+                                        # "kinematic" leg odometry alone, "learned" the deployed slip correction, or
+                                        # a velocity model's path
     bin_s: float = 1.0                  # failure-weighted start sampling bins
     seed: int = 0
     rewards: RewardWeights = RewardWeights()  # weights and scales of the reward terms (rewards.py)
@@ -71,7 +75,8 @@ class TrackingEnv:
         self.ee_ids = np.array([m.body(b).id for b in END_EFFECTOR_BODIES[:4]])  # feet + hands
         self.foot_ids = np.array([m.body(b).id for b in FOOT_BODIES])
         self.root_id = m.body(ROOT_BODY).id
-        self.odometry = LegOdometry(self.n, control_dt=self.pcfg.control_dt)
+        self.odometry = LegOdometry(self.n, control_dt=self.pcfg.control_dt,
+                                    velocity=load_velocity_estimator(cfg.estimator))
         assert tuple(END_EFFECTOR_BODIES[:4]) == (*FOOT_BODIES, *HAND_BODIES)
         self.qadr, self.dadr = self.sim.idx.qpos_adr, self.sim.idx.dof_adr
         self.rng = np.random.default_rng(cfg.seed)
@@ -160,7 +165,7 @@ class TrackingEnv:
         acc = self.sensordata[ids][:, self.acc_adr:self.acc_adr + 3]
         if self.cfg.randomize:
             acc = acc + self.rng.normal(0.0, self.cfg.ranges.acc_noise, acc.shape)
-        self.odometry.update(feet_b, quat, ids, acc=acc)
+        self.odometry.update(feet_b, quat, ids, acc=acc, gyro=gyro, q=q, dq=dq)
         return proprio_frame(quat, gyro, q, dq, self.prev_action[ids], self.table.default_pose).astype(np.float32)
 
     def observe(self) -> np.ndarray:

@@ -279,6 +279,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--anchor-termination", type=float, default=0.0, metavar="M",
                     help="end an episode when the true pelvis is more than M metres (horizontal) from the "
                          "reference's (0: off)")
+    ap.add_argument("--estimator", default="kinematic",
+                    help="with --anchor: the pose estimate the anchor observation comes from in the training environment: "
+                         "kinematic (leg odometry alone), learned (the deployed slip correction, as the robot runs it) or "
+                         "a velocity model's path")
     ap.add_argument("--device", default=None)
     ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
     ap.add_argument("--critic-warmup", type=int, default=0,
@@ -313,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
                  PolicyConfig(use_preview=not args.no_preview, anchor=args.anchor), device=args.device, reset_std=args.reset_std,
                  init=args.init, critic_warmup=args.critic_warmup, anchor_weights=args.anchor_weights,
-                 env_overrides={"anchor_error": args.anchor_termination} if args.anchor_termination else None)
+                 env_overrides={"anchor_error": args.anchor_termination, "estimator": args.estimator})
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
     return 0
 
