@@ -112,7 +112,8 @@ train-anchor-run-path: references
 # anchor expert, on real + generated references; resumed from its checkpoint, ANCHOR_DISTILL_ITERS more iterations
 ANCHOR_DISTILL_ITERS ?= 2000
 distill-anchor: stylized-refs
-	@$(ENV) && python -m training.tracker.distill --experts models/tracker/anchor_experts \
+	@$(ENV) && python -m training.tracker.distill --expert walk=models/tracker/anchor_experts/walk/policy.pt \
+		--expert run=models/tracker/anchor_experts/run/policy.pt \
 		--expert gesture=models/tracker/content_experts/gesture/policy.pt --refs .cache/references \
 		--split models/eval/split.json:train --extra-refs .cache/references_stylized \
 		--init models/tracker/anchor_experts/walk/policy.pt --out models/tracker/anchor_generalist --iters $(ANCHOR_DISTILL_ITERS)

@@ -195,6 +195,15 @@ def test_dagger_distils_experts_into_a_student_and_resumes(tmp_path, ref):
     assert len((out / "curves.csv").read_text().strip().splitlines()) == 7
     with pytest.raises(FileNotFoundError):
         load_experts(tmp_path / "nothing")
+    # a folder of content-cluster experts beside a stray one ("run_path", a stage's output) is refused: the stray
+    # name would switch the student to the walking-only motion clusters
+    mixed = tmp_path / "mixed"
+    for name in ("walk", "run_path"):
+        save_policy(mixed / name / "policy.pt", expert)
+    with pytest.raises(ValueError, match="--expert"):
+        load_experts(mixed)
+    assert set(load_experts(None, [f"walk={mixed / 'walk' / 'policy.pt'}", f"run={mixed / 'run_path' / 'policy.pt'}"])) \
+        == {"walk", "run"}
 
 
 def test_dagger_student_observes_the_anchor_when_an_expert_does(tmp_path, ref):

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from training import distributed
-from training.tracker.clusters import cluster_for_experts
+from training.tracker.clusters import CONTENT_CLUSTERS, cluster_for_experts
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.train import plot_panels, training_references, truncate_curves
 from tracker_node.policy import PolicyConfig, TrackerPolicy, load_policy, save_policy, warm_start
@@ -47,6 +47,11 @@ def load_experts(folder: Path | None, overrides: list[str] = ()) -> dict[str, Tr
         paths[name] = Path(path)
     if not paths:
         raise FileNotFoundError(f"no expert policies under {folder} (expected <cluster>/policy.pt)")
+    named = set(paths) & set(CONTENT_CLUSTERS)
+    if named and set(paths) - named:
+        # one scheme per expert set (`cluster_for_experts`): a stray folder would switch it to the motion clusters
+        raise ValueError(f"experts {sorted(named)} are content clusters but {sorted(set(paths) - named)} are not: "
+                         f"name each expert with --expert CLUSTER=POLICY instead of the folder")
     experts = {}
     for name, p in paths.items():
         if not p.is_file():
