@@ -327,6 +327,13 @@ def test_clusters_over_every_content_by_label_then_by_motion(ref):
     bow = dc_replace(moving, reference_id="ref-dataset-1_bow_old_001")
     assert cluster_for_experts(bow, {"walk": 0, "gesture": 0, "run": 0}) == "gesture"
     assert cluster_for_experts(bow, {"straight": 0, "turning": 0}) == "straight"  # the walking-only experts
+    # an expert for a cluster's generated references takes those, the cluster's own the recorded ones
+    run = dc_replace(moving, reference_id="ref-dataset-2_run_active_001")
+    gen_run = dc_replace(moving, reference_id="gen-dataset-2_run_active_001-proud-g1-0")
+    gen_walk = dc_replace(moving, reference_id="gen-dataset-2_walk_active_001-proud-g1-0")
+    split_run = {"walk": 0, "run": 0, "run:generated": 0, "gesture": 0}
+    assert [cluster_for_experts(r, split_run) for r in (run, gen_run, gen_walk)] == ["run", "run:generated", "walk"]
+    assert cluster_for_experts(gen_run, {"walk": 0, "run": 0}) == "run"
     from styleg1_common.path import path_following
 
     bow_path = path_following(np.zeros((2, 3)), np.array([[0, 0, 0], [0.1, 0, 0]]))  # in place: no path figures

@@ -101,8 +101,21 @@ def content_cluster(ref: G1Reference, rules: ClusterRules = ClusterRules(), run_
     return "run" if f["mean_speed_m_s"] > run_speed else "walk"
 
 
+GENERATED = ":generated"  # the suffix of an expert for a content cluster's generated references
+
+
+def is_generated(ref: G1Reference) -> bool:
+    """A generated (stylized) reference: `training.tracker.stylized_refs` names them ``gen-<content clip>-...``."""
+    return ref.reference_id.startswith("gen-")
+
+
 def cluster_for_experts(ref: G1Reference, experts) -> str:
     """The cluster of ``ref`` in the scheme the expert set was trained on: content clusters when every expert
-    is named after one, else the motion clusters of the walking-only experts (straight / turning / ...)."""
+    is named after one, else the motion clusters of the walking-only experts (straight / turning / ...). With
+    content clusters, an expert named ``<cluster>:generated`` (`GENERATED`) takes that cluster's generated
+    references, the ``<cluster>`` one the recorded ones."""
     names = set(experts)
-    return content_cluster(ref) if names and names <= set(CONTENT_CLUSTERS) else assign_cluster(ref)
+    if names and {n.removesuffix(GENERATED) for n in names} <= set(CONTENT_CLUSTERS):
+        c = content_cluster(ref)
+        return c + GENERATED if is_generated(ref) and c + GENERATED in names else c
+    return assign_cluster(ref)

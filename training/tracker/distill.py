@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from training import distributed
-from training.tracker.clusters import CONTENT_CLUSTERS, cluster_for_experts
+from training.tracker.clusters import CONTENT_CLUSTERS, GENERATED, cluster_for_experts
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.train import plot_panels, training_references, truncate_curves
 from tracker_node.policy import PolicyConfig, TrackerPolicy, load_policy, save_policy, warm_start
@@ -47,7 +47,7 @@ def load_experts(folder: Path | None, overrides: list[str] = ()) -> dict[str, Tr
         paths[name] = Path(path)
     if not paths:
         raise FileNotFoundError(f"no expert policies under {folder} (expected <cluster>/policy.pt)")
-    named = set(paths) & set(CONTENT_CLUSTERS)
+    named = {n for n in paths if n.removesuffix(GENERATED) in CONTENT_CLUSTERS}
     if named and set(paths) - named:
         # one scheme per expert set (`cluster_for_experts`): a stray folder would switch it to the motion clusters
         raise ValueError(f"experts {sorted(named)} are content clusters but {sorted(set(paths) - named)} are not: "
@@ -202,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="training.tracker.distill", description=__doc__.splitlines()[0])
     ap.add_argument("--experts", type=Path, default=None, help="folder with <cluster>/policy.pt")
     ap.add_argument("--expert", action="append", default=[], metavar="CLUSTER=POLICY",
-                    help="one cluster's expert from elsewhere (repeatable; overrides --experts' one)")
+                    help="one cluster's expert from elsewhere (repeatable; overrides --experts' one); CLUSTER:generated "
+                         "names an expert for that content cluster's generated references only")
     ap.add_argument("--refs", type=Path, nargs="+", required=True)
     ap.add_argument("--split", default=None)
     ap.add_argument("--contents", nargs="*", default=None)
