@@ -8,6 +8,7 @@ PYTEST_ARGS ?=
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
 	train-content-experts distill-content distill-anchor evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts train-anchor-run-path \
+	train-anchor-run-path-gen stylized-val-refs \
 	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot velocity-estimator
 
 help:
@@ -106,6 +107,19 @@ train-anchor-experts: references
 train-anchor-run-path: references
 	@$(ENV) && $(ANCHOR_TRAIN) --content-cluster run --init models/tracker/anchor_experts/run/checkpoint.pt \
 		--anchor-weights 0.2 0.08 --anchor-termination 1.0 --out models/tracker/anchor_experts/run_path
+
+# its next stage, for the generated runs: the same terms, the served generated set's runs and dashes beside the
+# recorded ones, the anchor observed from the deployed estimate (learned slip correction) instead of leg odometry alone
+train-anchor-run-path-gen: stylized-refs
+	@$(ENV) && $(ANCHOR_TRAIN) --content-cluster run --init models/tracker/anchor_experts/run_path/policy_it1610.pt \
+		--anchor-weights 0.2 0.08 --anchor-termination 1.0 --extra-refs .cache/references_stylized --estimator learned \
+		--out models/tracker/anchor_experts/run_path_gen
+
+# generated runs and dashes of the validation split (lambda 0.5 / 1, three exemplars per clip): a run teacher is
+# chosen on them and on the recorded validation runs, never on the test split
+stylized-val-refs: references
+	@$(ENV) && python -m training.tracker.stylized_refs --split val --contents run dash --guidance 0.5 1.0 --per-clip 3 \
+		--out .cache/stylized_val_run
 
 # the deployed policy: DAgger from the anchor experts (walk, run) and the gesture content expert (no anchor: it reads the
 # student's observation without the anchor block) into one anchor-observing student, warm-started from the walk
