@@ -225,3 +225,20 @@ def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroe
     assert ests["truth"] < 0.02 < ests["estimate"], ests
     with pytest.raises(ValueError, match="pose must be"):
         run_rollout(sim, ctl, ref, seed=0, cfg=RolloutConfig(pose="gps"))
+
+
+def test_the_estimate_bias_tool_compares_the_estimate_with_the_simulated_pelvis(tmp_path):
+    """`training.tracker.estimate_bias` on an in-place reference: every ended episode counts as in place, and leg
+    odometry stays within centimetres of the simulated pelvis (a broken comparison, e.g. of the wrong frames or of
+    the pose after the reset, would read the reference's start-to-end distance or metres)."""
+    from tracker_node.policy import save_policy
+    from training.tracker.estimate_bias import estimate_bias
+
+    policy = TrackerPolicy(PolicyConfig(anchor=True))
+    with torch.no_grad():  # the reference's own joints (zero residual), so the robot squats as the reference does
+        policy.mu.weight.zero_()
+        policy.mu.bias.zero_()
+    save_policy(tmp_path / "policy.pt", policy)
+    r = estimate_bias(tmp_path / "policy.pt", [synthetic_reference(1.0)], "kinematic", envs=6, steps=60)
+    assert r["travelling_episodes"] == 0 and r["in_place_episodes"] >= 6, r
+    assert r["in_place_drift_m_median"] < 0.05, r
