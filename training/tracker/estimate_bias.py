@@ -7,8 +7,9 @@ Runs ``--envs`` environments of the training physics (200 Hz, box feet, the brid
 the policy's mean action for ``--steps`` control ticks over the chosen training-split references, and over every
 episode that ends compares the estimate's displacement with the simulated pelvis's since the episode began:
 
-- **scale**: the estimate's displacement over the true one (median and interquartile range; 1 = no lag), over the
-  episodes whose pelvis travelled at least 0.5 m;
+- **scale**: the estimate's displacement over the true one (`styleg1_common.path`'s displacement ratio, the truth
+  in the reference's place; median and interquartile range; 1 = no lag), over the episodes whose pelvis travelled
+  at least 0.5 m;
 - **end-point error per metre**: the distance between the estimate's and the true displacement over the true one;
 - **in-place drift**: that distance on the episodes that travelled less than 0.5 m.
 
@@ -25,9 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from styleg1_common.path import TRAVELLING_M, path_following
+
 
 def estimate_bias(policy_path: Path, refs: list, estimator: str = "kinematic", envs: int = 64, steps: int = 300,
-                  seed: int = 3, travel_m: float = 0.5) -> dict:
+                  seed: int = 3, travel_m: float = TRAVELLING_M) -> dict:
     import torch
 
     from training.tracker.env import EnvConfig, TrackingEnv
@@ -47,13 +50,13 @@ def estimate_bias(policy_path: Path, refs: list, estimator: str = "kinematic", e
         true_before, est_before = env.sim.qpos[:, :2].copy(), env.odometry.xy.copy()
         obs, _, done, _, _ = env.step(a)  # a done environment is reset inside: its last pose is the one before
         for i in np.where(done)[0]:
-            dt, de = true_before[i] - start_true[i], est_before[i] - start_est[i]
-            d = float(np.linalg.norm(dt))
-            if d >= travel_m:
-                scale.append(float(np.linalg.norm(de)) / d)
-                err.append(float(np.linalg.norm(de - dt)) / d)
+            # the path figures of the estimate against the truth (`styleg1_common.path`: the truth as the "reference")
+            p = path_following(np.stack([start_true[i], true_before[i]]), np.stack([start_est[i], est_before[i]]))
+            if p["reference_displacement_m"] >= travel_m:
+                scale.append(p["displacement_ratio"])
+                err.append(p["end_point_error_per_m"])
             else:
-                drift.append(float(np.linalg.norm(de - dt)))
+                drift.append(p["end_point_error_m"])
         start_true[done], start_est[done] = env.sim.qpos[done, :2], env.odometry.xy[done]
 
     def q(x, p):
