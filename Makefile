@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
 	train-content-experts distill-content distill-anchor evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts train-anchor-run-path \
 	train-anchor-run-path-gen stylized-val-refs \
-	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot velocity-estimator
+	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot velocity-estimator velocity-estimator-training-physics
 
 help:
 	@echo "make demo   set up and run the main job (stylized motion -> retarget -> track on the sim G1 -> bag + report)"
@@ -146,6 +146,24 @@ velocity-estimator: references
 		$(VELOCITY) train --data $(VELOCITY_RUNS)/train.npz $(VELOCITY_RUNS)/train_gesture.npz \
 			--val $(VELOCITY_RUNS)/val.npz $(VELOCITY_RUNS)/val_gesture.npz --out models/tracker/velocity_estimator/velocity.pt && \
 		$(VELOCITY) evaluate --data $(VELOCITY_RUNS)/test.npz $(VELOCITY_RUNS)/test_gesture.npz --out $(VELOCITY_RUNS)/evaluation.json
+
+# the same model fitted to the training physics (200 Hz, box feet), where the soles slip differently: each content
+# cluster's anchor expert in the training environment on its references (the generated ones too), steered by the
+# deployed estimate as the experts train; an expert's PPO observes its anchor through it (--estimator PATH), so the
+# anchor it learns from reads its true path as the deployed estimate does in the evaluation's physics
+VELOCITY_TRAIN_RUNS := runs/velocity_train
+VELOCITY_EXPERTS = --expert walk=models/tracker/anchor_experts/walk/policy.pt \
+	--expert run=models/tracker/anchor_experts/run_path_gen/policy_it1500.pt \
+	--expert gesture=models/tracker/content_experts/gesture/policy.pt
+velocity-estimator-training-physics: stylized-refs stylized-val-refs
+	@$(ENV) && $(VELOCITY) collect --physics training $(VELOCITY_EXPERTS) --split models/eval/split.json:train \
+		--extra-refs .cache/references_stylized --steps 1000 --out $(VELOCITY_TRAIN_RUNS)/train.npz && \
+		$(VELOCITY) collect --physics training $(VELOCITY_EXPERTS) --split models/eval/split.json:val \
+		--extra-refs .cache/stylized_val_run --steps 250 --seed 100 --out $(VELOCITY_TRAIN_RUNS)/val.npz && \
+		$(VELOCITY) train --data $(VELOCITY_TRAIN_RUNS)/train.npz --val $(VELOCITY_TRAIN_RUNS)/val.npz \
+			--out models/tracker/velocity_estimator/velocity_training_physics.pt && \
+		$(VELOCITY) evaluate --model models/tracker/velocity_estimator/velocity_training_physics.pt \
+			--data $(VELOCITY_TRAIN_RUNS)/val.npz
 
 # no --contents: every feasible reference (the clusters cover every content the filter keeps)
 distill-content: stylized-refs

@@ -82,6 +82,30 @@ def test_foot_kinematics_match_the_simulated_robot():
     assert np.allclose(FootKinematics().points_in_base(q), world @ R, atol=1e-9)
 
 
+def test_foot_kinematics_batched_equal_mujoco_per_robot():
+    """The batched chain (every training environment at once) equals MuJoCo's forward kinematics robot by robot,
+    far from the default pose too."""
+    import mujoco
+
+    from g1_sim_bridge.sim import G1Sim
+    from tracker_node.estimator import sole_points
+
+    sim = G1Sim()
+    q = np.random.default_rng(1).normal(0.0, 0.6, (16, 29))
+    d, feet, root = sim.data, sim.idx.foot_bodies, sim.idx.root_body
+    expected = []
+    for qi in q:
+        d.qpos[:] = 0.0
+        d.qpos[3] = 1.0
+        d.qpos[sim.idx.qpos_adr] = qi
+        mujoco.mj_kinematics(sim.model, d)
+        expected.append(sole_points(d.xpos[None, feet], d.xmat[None, feet].reshape(1, 2, 3, 3))[0] - d.xpos[root])
+    got = FootKinematics().points_in_base(q)
+    assert got.shape == (16, 4, 3)
+    assert np.allclose(got, np.array(expected), atol=1e-9)
+    assert np.ptp(got[:, :, 2]) > 0.05  # the poses differ: the check is not one repeated pose
+
+
 def test_the_anchor_block_is_the_path_error_in_the_robots_heading_frame():
     ref = synthetic_reference(2.0)
     bank = ReferenceBank([ref])

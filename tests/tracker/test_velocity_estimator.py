@@ -127,3 +127,51 @@ def test_collect_train_evaluate_learns_from_scratch(tmp_path, held_out_walks):
     assert out["summary"]["all"]["rollouts"] == 1
     with pytest.raises(FileNotFoundError, match="velocity model"):
         VelocityModel.from_checkpoint(tmp_path / "missing.pt")
+
+
+def test_training_physics_collection_records_what_the_env_estimate_was_fed(tmp_path, held_out_walks):
+    """``collect --physics training``: the training environment's episodes as the estimate saw them. Replaying a
+    recorded episode through the running estimator from its true start pose ends where the environment's own
+    estimate ended (the recorder holds exactly what the estimate was fed), and the collection writes
+    ``collect``'s format, cluster-labelled."""
+    from pathlib import Path
+
+    import torch
+
+    from tracker_node.controller import load_velocity_estimator
+    from tracker_node.policy import load_policy
+    from tracker_node.reference import ReferenceBank
+    from training.tracker import velocity_estimator as ve
+    from training.tracker.env import EnvConfig, TrackingEnv
+
+    ve_policy = Path("models/tracker/anchor_experts/walk/policy.pt")
+    policy, _ = load_policy(ve_policy)
+    env = TrackingEnv(ReferenceBank(list(held_out_walks)), EnvConfig(num_envs=3, nthread=1, policy=policy.cfg,
+                                                                     estimator="learned", seed=5))
+    rec = ve.EpisodeRecorder(env, ["walk"] * len(held_out_walks), min_ticks=1)
+    env.recorder = rec
+    env.reset(np.arange(env.n))  # fresh episodes, recorded from their first tick
+    obs = env.observe()
+    for _ in range(40):
+        with torch.no_grad():
+            obs, *_ = env.step(policy.dist(torch.as_tensor(obs)).mean.numpy())
+    final = env.odometry.xy.copy()
+    rec.end(np.arange(env.n))
+    last = rec.rows[-env.n:]  # the episodes running at the end, in environment order
+    vm = load_velocity_estimator("learned")
+    for i, r in enumerate(last):
+        assert r["cluster"] == "walk" and len(r["time"]) == len(r["q"]) >= 1
+        xy, _ = ve.replay(r, vm)
+        assert np.allclose(xy[-1], final[i], atol=1e-6)
+    moved = [np.linalg.norm(r["root_pos"][-1, :2] - r["root_pos"][0, :2]) for r in last]
+    assert max(moved) > 0.2  # the walks travel: the check is not of robots standing still
+
+    refs = tmp_path / "refs"
+    refs.mkdir()
+    for ref in held_out_walks:
+        ref.save(refs / f"{ref.reference_id}.npz")
+    n = ve.collect_training({"walk": ve_policy}, [refs], None, [], steps=30, out=tmp_path / "t.npz", envs=4)
+    data = ve.load_rollouts(tmp_path / "t.npz")
+    assert len(data) == n >= 4 and all(r["cluster"] == "walk" for r in data)
+    with pytest.raises(SystemExit, match="not a content cluster"):
+        ve.collect_training({"straight": ve_policy}, [refs], None, [], steps=1, out=tmp_path / "x.npz", envs=2)

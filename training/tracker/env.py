@@ -9,7 +9,7 @@ seeded per-environment randomisation drawn from the bridge's own `RandomizationR
 motor strength, joint friction, command latency and sensor noise (without the bridge's latency, measured on the test
 walks without pushes, a policy lost 10 points of success). A policy that observes the anchor (``PolicyConfig.anchor``)
 gets its own position from the robot's state estimate (``tracker_node.estimator.LegOdometry``, run here on the
-simulated, noisy sensors as on the robot) and is rewarded for the true pelvis path (``RewardWeights.anchored``).
+simulated, noisy sensors as on the robot, the soles from the sensed joints) and is rewarded for the true pelvis path (``RewardWeights.anchored``).
 """
 from __future__ import annotations
 
@@ -18,14 +18,14 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from g1_robot import END_EFFECTOR_BODIES, FOOT_BODIES, HAND_BODIES, NUM_JOINTS, ROOT_BODY, robot_table
+from g1_robot import END_EFFECTOR_BODIES, FOOT_BODIES, HAND_BODIES, NUM_JOINTS, robot_table
 from g1_robot.model import ModelConfig
 from g1_sim_bridge.batch import BatchConfig, G1Batch
 from g1_sim_bridge.randomization import RandomizationRanges
 from styleg1_common.geometry import (gravity_in_base_wxyz, quat_mul, quat_to_matrix_wxyz, random_small_rotation,
                                      rpy_from_wxyz, xyzw_to_wxyz, yaw_frame_wxyz, yaw_from_wxyz)
 from tracker_node.controller import load_velocity_estimator
-from tracker_node.estimator import LegOdometry, sole_points
+from tracker_node.estimator import FootKinematics, LegOdometry
 from tracker_node.policy import PolicyConfig, ProprioHistory, action_to_target, assemble, proprio_frame
 from tracker_node.reference import ReferenceBank
 from training.tracker.rewards import ERRORS, RewardWeights, TrackingSample, reward
@@ -50,7 +50,8 @@ class EnvConfig:
     ranges: RandomizationRanges = RandomizationRanges()  # the bridge's table: friction, mass, latency, noise...
     estimator: str = "kinematic"        # the anchor's pose estimate (`tracker_node.controller.load_velocity_estimator`):
                                         # "kinematic" leg odometry alone, "learned" the deployed slip correction, or
-                                        # a velocity model's path
+                                        # a velocity model's path (one fitted to this physics: velocity_estimator
+                                        # collect --physics training)
     bin_s: float = 1.0                  # failure-weighted start sampling bins
     seed: int = 0
     rewards: RewardWeights = RewardWeights()  # weights and scales of the reward terms (rewards.py)
@@ -69,14 +70,14 @@ class TrackingEnv:
                                                          jacobian=cfg.jacobian)))
         m = self.sim.model
         self.xpos = self.sim.batch.bind("xpos")
-        self.xmat = self.sim.batch.bind("xmat")
         self.sensordata = self.sim.batch.bind("sensordata")
         self.acc_adr = self.sim.idx.acc_adr
         self.ee_ids = np.array([m.body(b).id for b in END_EFFECTOR_BODIES[:4]])  # feet + hands
         self.foot_ids = np.array([m.body(b).id for b in FOOT_BODIES])
-        self.root_id = m.body(ROOT_BODY).id
         self.odometry = LegOdometry(self.n, control_dt=self.pcfg.control_dt,
                                     velocity=load_velocity_estimator(cfg.estimator))
+        self.kinematics = FootKinematics()
+        self.recorder = None  # an `EpisodeRecorder` keeps what the estimate was fed, per episode (velocity_estimator)
         assert tuple(END_EFFECTOR_BODIES[:4]) == (*FOOT_BODIES, *HAND_BODIES)
         self.qadr, self.dadr = self.sim.idx.qpos_adr, self.sim.idx.dof_adr
         self.rng = np.random.default_rng(cfg.seed)
@@ -114,6 +115,8 @@ class TrackingEnv:
     def reset(self, ids: np.ndarray) -> None:
         if len(ids) == 0:
             return
+        if self.recorder is not None:
+            self.recorder.end(ids)
         self._sample_starts(ids)
         self._randomize(ids)
         self.sim.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
@@ -157,15 +160,16 @@ class TrackingEnv:
             gyro = gyro + r.normal(0.0, R.gyro_noise, gyro.shape)
             if R.orientation_noise > 0:
                 quat = quat_mul(quat, random_small_rotation(r, n, R.orientation_noise))
-        # the feet relative to the pelvis in its frame: what forward kinematics of the joints gives the robot
-        rot = quat_to_matrix_wxyz(qp[:, 3:7])
-        xp = self.xpos[ids]
-        soles = sole_points(xp[:, self.foot_ids], self.xmat[ids][:, self.foot_ids].reshape(-1, 2, 3, 3))
-        feet_b = np.einsum("nji,nkj->nki", rot, soles - xp[:, None, self.root_id])
+        # the soles relative to the pelvis in its frame, by forward kinematics of the sensed joints, as the robot
+        # computes them (`tracker_node.controller`)
+        feet_b = self.kinematics.points_in_base(q)
         acc = self.sensordata[ids][:, self.acc_adr:self.acc_adr + 3]
         if self.cfg.randomize:
             acc = acc + self.rng.normal(0.0, self.cfg.ranges.acc_noise, acc.shape)
         self.odometry.update(feet_b, quat, ids, acc=acc, gyro=gyro, q=q, dq=dq)
+        if self.recorder is not None:
+            self.recorder.record(ids, time=self.t[ids], quat_wxyz=quat, gyro=gyro, q=q, dq=dq, acc=acc,
+                                 root_pos=qp[:, 0:3], root_quat_wxyz=qp[:, 3:7])
         return proprio_frame(quat, gyro, q, dq, self.prev_action[ids], self.table.default_pose).astype(np.float32)
 
     def observe(self) -> np.ndarray:

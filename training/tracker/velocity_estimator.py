@@ -81,11 +81,82 @@ def collect(policy: Path, files: list[Path], rollouts: int, out: Path, workers: 
                       f"{time.monotonic() - t0:.0f} s)", flush=True)
     if not rows:
         raise SystemExit("[velocity_estimator] no references of the chosen clusters among the files")
+    return save_rollouts(rows, out, str(policy))
+
+
+class EpisodeRecorder:
+    """What a `training.tracker.env.TrackingEnv`'s state estimate was fed, control tick by control tick, kept per
+    episode (the env calls ``record`` as it updates the estimate and ``end`` when it resets an environment): the
+    training physics' rollouts in ``collect``'s format. Episodes shorter than ``min_ticks`` are dropped."""
+
+    def __init__(self, env, clusters: list[str], min_ticks: int = 25):
+        self.env, self.clusters, self.min_ticks = env, clusters, min_ticks
+        self.open: list[dict[str, list]] = [{k: [] for k in SENSED} for _ in range(env.n)]
+        self.rows: list[dict] = []
+
+    def record(self, ids, **arrays) -> None:
+        for j, i in enumerate(np.asarray(ids)):
+            for k in SENSED:
+                self.open[i][k].append(np.array(arrays[k][j], dtype=np.float64))
+
+    def end(self, ids) -> None:
+        env = self.env
+        for i in np.asarray(ids):
+            ep = self.open[i]
+            if len(ep["time"]) >= self.min_ticks:
+                r = int(env.ref_idx[i])
+                complete = env.t[i] >= env.bank.durations[r] - 1e-6 or env.t[i] - env.t0[i] >= env.cfg.max_episode_s - 1e-6
+                self.rows.append({"reference": env.bank.names[r], "cluster": self.clusters[r], "success": bool(complete),
+                                  **{k: np.stack(v) for k, v in ep.items()}})
+            self.open[i] = {k: [] for k in SENSED}
+
+
+def collect_training(experts: dict[str, Path], refs: list[Path], split: str | None, extra: list[Path], steps: int,
+                     out: Path, envs: int = 192, seed: int = 0, estimator: str = "learned") -> int:
+    """``collect --physics training``: each content cluster's expert in the training environment (200 Hz, box feet,
+    the bridge's randomisation, noise and pushes, failure-weighted starts), its mean action, its anchor from
+    ``estimator`` as it trains, on that cluster's references, ``steps`` control ticks of ``envs`` environments ->
+    the episodes in ``collect``'s format."""
+    import torch
+
+    from tracker_node.policy import load_policy
+    from tracker_node.reference import ReferenceBank
+    from training.tracker.clusters import CONTENT_CLUSTERS, content_cluster
+    from training.tracker.env import EnvConfig, TrackingEnv
+    from training.tracker.train import training_references
+
+    torch.set_num_threads(1)
+    rows: list[dict] = []
+    t0 = time.monotonic()
+    for cluster, policy_path in experts.items():
+        if cluster not in CONTENT_CLUSTERS:
+            raise SystemExit(f"[velocity_estimator] {cluster}: not a content cluster ({', '.join(CONTENT_CLUSTERS)})")
+        chosen, _ = training_references(refs, extra, split=split, contents=list(CONTENT_CLUSTERS[cluster]))
+        if not chosen:
+            raise SystemExit(f"[velocity_estimator] no {cluster} references in {refs} ({split})")
+        policy, _ = load_policy(Path(policy_path))
+        env = TrackingEnv(ReferenceBank(chosen), EnvConfig(num_envs=envs, nthread=1, policy=policy.cfg,
+                                                           seed=seed + len(rows), estimator=estimator))
+        rec = EpisodeRecorder(env, [content_cluster(r) for r in chosen])
+        env.recorder = rec  # the first episodes are kept from here on
+        obs = env.observe()
+        for k in range(steps):
+            with torch.no_grad():
+                obs, *_ = env.step(policy.dist(torch.as_tensor(obs)).mean.numpy())
+            if (k + 1) % max(1, steps // 5) == 0:
+                print(f"[velocity_estimator] {cluster}: {k + 1}/{steps} ticks x {envs} environments, "
+                      f"{len(rec.rows)} episodes ({time.monotonic() - t0:.0f} s)", flush=True)
+        rec.end(np.arange(env.n))  # the episodes still running end with the collection
+        rows += rec.rows
+    return save_rollouts(rows, out, ",".join(f"{c}={p}" for c, p in experts.items()))
+
+
+def save_rollouts(rows: list[dict], out: Path, policy: str) -> int:
     lengths = np.array([len(r["time"]) for r in rows])
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out, lengths=lengths, reference=np.array([r["reference"] for r in rows]),
                         cluster=np.array([r["cluster"] for r in rows]), success=np.array([r["success"] for r in rows]),
-                        policy=str(policy), **{k: np.concatenate([r[k] for r in rows]) for k in SENSED})
+                        policy=policy, **{k: np.concatenate([r[k] for r in rows]) for k in SENSED})
     print(f"[velocity_estimator] {len(rows)} rollouts, {lengths.sum()} ticks -> {out}")
     return len(rows)
 
@@ -317,6 +388,17 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--workers", type=int, default=1)
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--physics", choices=("evaluation", "training"), default="evaluation",
+                   help="evaluation: the offline rollout (1 kHz, capsule feet) of --policy steered by the true pose; "
+                   "training: the training environment (200 Hz, box feet) of each --expert on its cluster")
+    c.add_argument("--expert", action="append", default=[], metavar="CLUSTER=POLICY",
+                   help="--physics training: a content cluster's policy (walk, run, gesture)")
+    c.add_argument("--extra-refs", type=Path, nargs="*", default=[],
+                   help="--physics training: generated references, restricted to each expert's cluster")
+    c.add_argument("--steps", type=int, default=600, help="--physics training: control ticks per cluster")
+    c.add_argument("--envs", type=int, default=192, help="--physics training: environments")
+    c.add_argument("--estimator", default="learned", help="--physics training: the anchor's estimate as the "
+                   "experts train (kinematic, learned or a velocity model's path)")
     t = sub.add_parser("train", help="regress the planar pelvis velocity from the recorded rollouts")
     t.add_argument("--data", type=Path, nargs="+", required=True, help="collect files to train on")
     t.add_argument("--val", type=Path, nargs="+", required=True, help="collect files to choose the checkpoint on")
@@ -335,7 +417,15 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     import torch
 
-    if a.cmd == "collect":
+    if a.cmd == "collect" and a.physics == "training":
+        experts = dict(e.split("=", 1) for e in a.expert)
+        if not experts or any(not Path(p).is_file() for p in experts.values()):
+            print("[velocity_estimator] --physics training needs --expert CLUSTER=POLICY with existing policies",
+                  file=sys.stderr)
+            return 2
+        split = None if a.split in ("", "none") else a.split
+        collect_training(experts, a.refs, split, a.extra_refs, a.steps, a.out, a.envs, a.seed, a.estimator)
+    elif a.cmd == "collect":
         from training.tracker.evaluate import select_references
 
         files = select_references(a.refs, a.split, a.contents, a.max_refs)
