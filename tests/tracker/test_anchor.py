@@ -198,6 +198,34 @@ def test_the_training_env_ends_an_episode_that_strays_from_the_path():
         assert list(info["terminated"]) == [False, ended, False], (bound, info["terminated"])
 
 
+def test_adaptive_reference_sampling_starts_more_episodes_where_they_fail():
+    """``EnvConfig.adaptive_refs``: of two references, one the robot cannot follow (its pelvis 0.4 m above the robot's
+    reach: every episode ends at once on the root-height bound), the failing one's failure rate climbs and it takes
+    most of the starts; with the option off the references stay equally likely whatever fails."""
+    import copy
+    from dataclasses import replace
+
+    from training.tracker.env import EnvConfig, TrackingEnv
+
+    good = synthetic_reference(3.0)
+    bad = copy.deepcopy(good)
+    bad.root_position = bad.root_position + np.array([0.0, 0.0, 0.4])
+    bad.reference_id = "unreachable"
+    base = EnvConfig(num_envs=8, nthread=1, randomize=False, push_velocity=0.0, start_noise_joint=0.0)
+    for share in (0.8, 0.0):
+        env = TrackingEnv(ReferenceBank([good, bad]), replace(base, adaptive_refs=share, failure_rate_step=0.2))
+        starts = np.zeros(2)
+        for _ in range(30):
+            _, _, done, _, info = env.step(np.zeros((8, 29)))
+            starts += np.bincount(env.ref_idx[done], minlength=2)
+        p = env.reference_probabilities()
+        assert env.ref_failure[1] > 0.9 and env.ref_failure[0] < 0.5, env.ref_failure
+        if share > 0:
+            assert p[1] > 0.75 and starts[1] > 2 * starts[0], (p, starts)
+        else:
+            assert np.allclose(p, 0.5)
+
+
 ANCHOR_WALKS = ("dataset-2_walk_active_006", "dataset-2_walk_active_009", "dataset-2_walk_elderly_002",
                 "dataset-2_walk_elderly_007", "dataset-2_walk_exhausted_001", "dataset-2_walk_exhausted_012")
 

@@ -3,7 +3,7 @@
 Same model builder, PD law, gains, torque limits and armature as the bridge; physics at 200 Hz with 4
 substeps per 50 Hz policy step and box feet for speed (evaluation re-checks at 1 kHz with capsule feet).
 Rewards are the paper's appendix table (weights and scales as given, `rewards.py`); starts on random reference frames
-with failure-weighted sampling over 1 s bins; terminations on root-height and end-effector height error and tilt
+with failure-weighted sampling over 1 s bins (optionally the references too by their failure rate, ``adaptive_refs``); terminations on root-height and end-effector height error and tilt
 mismatch (optionally on the pelvis's horizontal distance from the reference's, ``anchor_error``); velocity pushes and
 seeded per-environment randomisation drawn from the bridge's own `RandomizationRanges`: foot friction, mass, inertia,
 motor strength, joint friction, command latency and sensor noise (without the bridge's latency, measured on the test
@@ -53,6 +53,9 @@ class EnvConfig:
                                         # a velocity model's path (one fitted to this physics: velocity_estimator
                                         # collect --physics training)
     bin_s: float = 1.0                  # failure-weighted start sampling bins
+    adaptive_refs: float = 0.0          # share of starts whose reference is drawn by its failure rate (the rest
+                                        # uniform over references; 0 = every reference alike)
+    failure_rate_step: float = 0.05     # the per-reference failure rate's moving-average step, per ended episode
     seed: int = 0
     rewards: RewardWeights = RewardWeights()  # weights and scales of the reward terms (rewards.py)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -90,6 +93,7 @@ class TrackingEnv:
         self.prev_foot_xy = np.zeros((self.n, 2, 2))
         nbins = np.ceil(bank.durations / cfg.bin_s).astype(int) + 1
         self.fail_counts = [np.ones(k) for k in nbins]
+        self.ref_failure = np.full(len(bank), 0.5)  # each reference's episode failure rate (moving average)
         self.episode_return = np.zeros(self.n)
         self.episode_len = np.zeros(self.n, dtype=np.int64)
         self.latency_steps = np.zeros(self.n, dtype=np.int64)
@@ -103,9 +107,20 @@ class TrackingEnv:
             self.latency_steps[ids] = self.sim.randomize(ids, self.rng, self.cfg.ranges)
 
     # ------------------------------------------------------------------ resets
+    def reference_probabilities(self) -> np.ndarray:
+        """Where episodes start: ``adaptive_refs`` of the starts by each reference's failure rate, the rest uniform
+        (BeyondMimic's adaptive sampling, over references; within one, by failure-weighted 1 s bins)."""
+        n, a = len(self.bank), self.cfg.adaptive_refs
+        uniform = np.full(n, 1.0 / n)
+        if a <= 0.0:
+            return uniform
+        f = self.ref_failure + 1e-3
+        return (1.0 - a) * uniform + a * f / f.sum()
+
     def _sample_starts(self, ids: np.ndarray) -> None:
+        probs = self.reference_probabilities() if self.cfg.adaptive_refs > 0.0 else None
         for i in ids:
-            r = self.rng.integers(len(self.bank))
+            r = self.rng.integers(len(self.bank)) if probs is None else self.rng.choice(len(probs), p=probs)
             w = self.fail_counts[r]
             b = self.rng.choice(len(w), p=w / w.sum())
             t = min((b + self.rng.random()) * self.cfg.bin_s, max(self.bank.durations[r] - 0.5, 0.0))
@@ -212,6 +227,9 @@ class TrackingEnv:
             for i in np.where(terminated)[0]:
                 b = min(int(self.t[i] / cfg.bin_s), len(self.fail_counts[self.ref_idx[i]]) - 1)
                 self.fail_counts[self.ref_idx[i]][b] += 1.0
+        for i in np.where(done)[0]:  # each reference's failure rate over its ended episodes
+            r = self.ref_idx[i]
+            self.ref_failure[r] += cfg.failure_rate_step * (float(terminated[i]) - self.ref_failure[r])
         # decay failure counts slowly toward uniform so the sampler follows the policy's progress
         if done.any():
             self.reset(np.where(done)[0])

@@ -172,6 +172,8 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         for i, fc in enumerate(ck.get("fail_counts", [])):
             if i < len(env.fail_counts) and len(fc) == len(env.fail_counts[i]):
                 env.fail_counts[i] = np.asarray(fc, dtype=np.float64)
+        if len(ck.get("ref_failure", [])) == len(env.ref_failure):
+            env.ref_failure[:] = ck["ref_failure"]
         dropped = truncate_curves(out / "curves.csv", start_iter) if main_rank else 0
         log(f"[tracker] resumed from {ck_path} at iteration {start_iter} ({samples / 1e6:.2f} M samples)"
             + (f"; {dropped} curve rows after it dropped" if dropped else ""))
@@ -243,7 +245,8 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         if (it + 1) % save_every == 0 or it + 1 == start_iter + iters:
             torch.save({"policy": policy.state_dict(), "optimizer": ppo.opt.state_dict(), "lr": ppo.lr,
                         "iteration": it + 1, "samples": samples,
-                        "fail_counts": [fc.tolist() for fc in env.fail_counts]}, ck_path)
+                        "fail_counts": [fc.tolist() for fc in env.fail_counts],
+                        "ref_failure": env.ref_failure.tolist()}, ck_path)
             save_policy(out / "policy.pt", policy, extra={"iteration": it + 1, "samples": samples,
                                                           "references": bank.names})
             plot_curves(csv_path, out / "curves.png")
@@ -283,6 +286,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --anchor: the pose estimate the anchor observation comes from in the training environment: "
                          "kinematic (leg odometry alone), learned (the deployed slip correction, as the robot runs it) or "
                          "a velocity model's path")
+    ap.add_argument("--adaptive-refs", type=float, default=0.0, metavar="SHARE",
+                    help="share of episode starts whose reference is drawn by its failure rate (moving average over "
+                         "its episodes), the rest uniform over references (0: uniform; EnvConfig.adaptive_refs)")
     ap.add_argument("--device", default=None)
     ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
     ap.add_argument("--critic-warmup", type=int, default=0,
@@ -300,6 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--anchor-weights {args.anchor_weights}: non-negative, summing to less than 1")
     if args.anchor_termination < 0:
         ap.error(f"--anchor-termination {args.anchor_termination}: a distance in metres, 0 for off")
+    if not 0.0 <= args.adaptive_refs <= 1.0:
+        ap.error(f"--adaptive-refs {args.adaptive_refs}: a share between 0 and 1")
     if args.content_cluster:
         from training.tracker.clusters import CONTENT_CLUSTERS
 
@@ -317,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
                  PolicyConfig(use_preview=not args.no_preview, anchor=args.anchor), device=args.device, reset_std=args.reset_std,
                  init=args.init, critic_warmup=args.critic_warmup, anchor_weights=args.anchor_weights,
-                 env_overrides={"anchor_error": args.anchor_termination, "estimator": args.estimator})
+                 env_overrides={"anchor_error": args.anchor_termination, "estimator": args.estimator,
+                                "adaptive_refs": args.adaptive_refs})
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
     return 0
 
