@@ -3,13 +3,14 @@
 Same model builder, PD law, gains, torque limits and armature as the bridge; physics at 200 Hz with 4
 substeps per 50 Hz policy step and box feet for speed (evaluation re-checks at 1 kHz with capsule feet).
 Rewards are the paper's appendix table (weights and scales as given, `rewards.py`); starts on random reference frames
-with failure-weighted sampling over 1 s bins (optionally the references too by their failure rate, ``adaptive_refs``); terminations on root-height and end-effector height error and tilt
-mismatch (optionally on the pelvis's horizontal distance from the reference's, ``anchor_error``); velocity pushes and
-seeded per-environment randomisation drawn from the bridge's own `RandomizationRanges`: foot friction, mass, inertia,
-motor strength, joint friction, command latency and sensor noise (without the bridge's latency, measured on the test
-walks without pushes, a policy lost 10 points of success). A policy that observes the anchor (``PolicyConfig.anchor``)
-gets its own position from the robot's state estimate (``tracker_node.estimator.LegOdometry``, run here on the
-simulated, noisy sensors as on the robot, the soles from the sensed joints) and is rewarded for the true pelvis path (``RewardWeights.anchored``).
+with failure-weighted sampling over 1 s bins (optionally the references too, by their failure rate:
+``adaptive_refs``); terminations on root-height and end-effector height error and tilt mismatch (optionally on the
+pelvis's horizontal distance from the reference's, ``anchor_error``); velocity pushes and seeded per-environment
+randomisation drawn from the bridge's own `RandomizationRanges`: foot friction, mass, inertia, motor strength, joint
+friction, command latency and sensor noise (without the bridge's latency, measured on the test walks without pushes,
+a policy lost 10 points of success). A policy that observes the anchor (``PolicyConfig.anchor``) gets its own position
+from the robot's state estimate (``tracker_node.estimator.LegOdometry``, run here on the simulated, noisy sensors as
+on the robot, the soles from the sensed joints) and is rewarded for the true pelvis path (``RewardWeights.anchored``).
 """
 from __future__ import annotations
 
@@ -230,7 +231,6 @@ class TrackingEnv:
         for i in np.where(done)[0]:  # each reference's failure rate over its ended episodes
             r = self.ref_idx[i]
             self.ref_failure[r] += cfg.failure_rate_step * (float(terminated[i]) - self.ref_failure[r])
-        # decay failure counts slowly toward uniform so the sampler follows the policy's progress
         if done.any():
             self.reset(np.where(done)[0])
         return self.observe(), rew, done, truncated, info

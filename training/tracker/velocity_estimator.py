@@ -12,7 +12,10 @@
 bridge's randomisation and pushes) of a tracking policy with its anchor fed the simulator's true pose, so that the
 robot goes where the references go, and stores per control tick what the controller sensed (noise included) and where
 the pelvis truly was; every content, the gestures too (standing still is what the estimate must not turn into a walk;
-``--clusters`` picks content clusters). **train** turns each rollout into the velocity model's inputs
+``--clusters`` picks content clusters). ``collect --physics training --expert walk=P --expert run=P ...`` records
+the training environment instead (`training.tracker.env`, 200 Hz, box feet: each content cluster's expert on its
+references, its anchor from ``--estimator`` as it trains, `EpisodeRecorder`), for a model the experts' PPO observes its
+anchor through (``make velocity-estimator-training-physics``). **train** turns each rollout into the velocity model's inputs
 with the estimator's own code (`LegOdometry` with ``keep_features``: `velocity_features`, windows of ``--history``
 ticks as the running estimator fills them) and regresses the true planar pelvis velocity in the IMU heading frame
 (MSE, AdamW, cosine learning rate); the checkpoint kept is the one with the lowest validation loss. **evaluate** integrates the model's
@@ -105,9 +108,10 @@ class EpisodeRecorder:
             ep = self.open[i]
             if len(ep["time"]) >= self.min_ticks:
                 r = int(env.ref_idx[i])
-                complete = env.t[i] >= env.bank.durations[r] - 1e-6 or env.t[i] - env.t0[i] >= env.cfg.max_episode_s - 1e-6
-                self.rows.append({"reference": env.bank.names[r], "cluster": self.clusters[r], "success": bool(complete),
-                                  **{k: np.stack(v) for k, v in ep.items()}})
+                complete = (env.t[i] >= env.bank.durations[r] - 1e-6
+                            or env.t[i] - env.t0[i] >= env.cfg.max_episode_s - 1e-6)  # truncated, not terminated
+                self.rows.append({"reference": env.bank.names[r], "cluster": self.clusters[r],
+                                  "success": bool(complete), **{k: np.stack(v) for k, v in ep.items()}})
             self.open[i] = {k: [] for k in SENSED}
 
 
@@ -418,6 +422,9 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     if a.cmd == "collect" and a.physics == "training":
+        if any("=" not in e for e in a.expert):
+            print(f"[velocity_estimator] --expert takes CLUSTER=POLICY, not {a.expert}", file=sys.stderr)
+            return 2
         experts = dict(e.split("=", 1) for e in a.expert)
         if not experts or any(not Path(p).is_file() for p in experts.values()):
             print("[velocity_estimator] --physics training needs --expert CLUSTER=POLICY with existing policies",

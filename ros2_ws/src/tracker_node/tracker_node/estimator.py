@@ -50,7 +50,7 @@ class FootKinematics:
     """Sole points (heel and toe of each foot) relative to the pelvis, in the pelvis frame, from the 29 joint angles.
 
     Forward kinematics of the robot model's two leg chains (pelvis -> ankle roll link, six hinges each), batched over
-    N robots in numpy: the training environments call it every control tick for all of them (192 robots: ~0.3 ms,
+    N robots in numpy: the training environments call it every control tick for all of them (192 robots: ~2 ms,
     against ~9 ms for one ``mj_kinematics`` per robot). `test_anchor` checks it against MuJoCo's own."""
 
     def __init__(self):
