@@ -276,3 +276,16 @@ class TrackingEnv:
             terminated |= ERRORS["anchor_pos"](sample) > self.cfg.anchor_error ** 2
         rew, terms = reward(sample, terminated, self.cfg.rewards)
         return rew, terms, terminated
+
+
+def drive(env: TrackingEnv, policy, steps: int):
+    """Step ``env`` for ``steps`` control ticks with ``policy``'s mean action (no exploration noise), yielding each
+    tick's ``done`` (environments that ended are already reset): the loop of the tools that measure a trained policy
+    in the training physics (`training.tracker.estimate_bias`, `velocity_estimator collect --physics training`)."""
+    import torch
+
+    obs = env.observe()
+    for _ in range(steps):
+        with torch.no_grad():
+            obs, _, done, _, _ = env.step(policy.dist(torch.as_tensor(obs)).mean.numpy())
+        yield done

@@ -33,7 +33,7 @@ def estimate_bias(policy_path: Path, refs: list, estimator: str = "kinematic", e
                   seed: int = 3, travel_m: float = TRAVELLING_M) -> dict:
     import torch
 
-    from training.tracker.env import EnvConfig, TrackingEnv
+    from training.tracker.env import EnvConfig, TrackingEnv, drive
     from tracker_node.policy import load_policy
     from tracker_node.reference import ReferenceBank
 
@@ -41,14 +41,10 @@ def estimate_bias(policy_path: Path, refs: list, estimator: str = "kinematic", e
     policy, _ = load_policy(Path(policy_path))
     env = TrackingEnv(ReferenceBank(refs), EnvConfig(num_envs=envs, nthread=1, policy=policy.cfg, seed=seed,
                                                      estimator=estimator))
-    obs = env.observe()
     start_true, start_est = env.sim.qpos[:, :2].copy(), env.odometry.xy.copy()
+    true_before, est_before = start_true.copy(), start_est.copy()
     scale, err, drift = [], [], []
-    for _ in range(steps):
-        with torch.no_grad():
-            a = policy.dist(torch.as_tensor(obs)).mean.numpy()
-        true_before, est_before = env.sim.qpos[:, :2].copy(), env.odometry.xy.copy()
-        obs, _, done, _, _ = env.step(a)  # a done environment is reset inside: its last pose is the one before
+    for done in drive(env, policy, steps):  # a done environment is reset inside: its last pose is the one before
         for i in np.where(done)[0]:
             # the path figures of the estimate against the truth (`styleg1_common.path`: the truth as the "reference")
             p = path_following(np.stack([start_true[i], true_before[i]]), np.stack([start_est[i], est_before[i]]))
@@ -58,6 +54,7 @@ def estimate_bias(policy_path: Path, refs: list, estimator: str = "kinematic", e
             else:
                 drift.append(p["end_point_error_m"])
         start_true[done], start_est[done] = env.sim.qpos[done, :2], env.odometry.xy[done]
+        true_before, est_before = env.sim.qpos[:, :2].copy(), env.odometry.xy.copy()
 
     def q(x, p):
         return float(np.percentile(x, p)) if x else float("nan")

@@ -126,7 +126,7 @@ def collect_training(experts: dict[str, Path], refs: list[Path], split: str | No
     from tracker_node.policy import load_policy
     from tracker_node.reference import ReferenceBank
     from training.tracker.clusters import CONTENT_CLUSTERS, content_cluster
-    from training.tracker.env import EnvConfig, TrackingEnv
+    from training.tracker.env import EnvConfig, TrackingEnv, drive
     from training.tracker.train import training_references
 
     torch.set_num_threads(1)
@@ -140,13 +140,10 @@ def collect_training(experts: dict[str, Path], refs: list[Path], split: str | No
             raise SystemExit(f"[velocity_estimator] no {cluster} references in {refs} ({split})")
         policy, _ = load_policy(Path(policy_path))
         env = TrackingEnv(ReferenceBank(chosen), EnvConfig(num_envs=envs, nthread=1, policy=policy.cfg,
-                                                           seed=seed + len(rows), estimator=estimator))
+                                                           seed=seed + len(rows), estimator=estimator))  # per cluster
         rec = EpisodeRecorder(env, [content_cluster(r) for r in chosen])
         env.recorder = rec  # the first episodes are kept from here on
-        obs = env.observe()
-        for k in range(steps):
-            with torch.no_grad():
-                obs, *_ = env.step(policy.dist(torch.as_tensor(obs)).mean.numpy())
+        for k, _ in enumerate(drive(env, policy, steps)):
             if (k + 1) % max(1, steps // 5) == 0:
                 print(f"[velocity_estimator] {cluster}: {k + 1}/{steps} ticks x {envs} environments, "
                       f"{len(rec.rows)} episodes ({time.monotonic() - t0:.0f} s)", flush=True)
