@@ -260,10 +260,18 @@ def test_a_corrupted_lowstate_is_refused(hw):
     with robot.lock:
         robot.corrupt_next = 25
     assert client.wait_until(lambda: robot.corrupt_next == 0, 5)
-    # every corrupted state counted (the count arrives with the bridge's next diagnostics: on a loaded machine one
-    # came 0.6 s after the last corrupted state with 24 of the 25)
-    assert client.wait_until(lambda: int(robot.latest("crc_errors")) == 25, 5), robot.diag[-1]
-    assert robot.phase() == "POLICY" or robot.phase() == "HOLD", \
+    # the count arrives with the bridge's next diagnostics (every 0.5 s): wait for one published after the last
+    # corrupted state went out
+    t_done = time.monotonic()
+    assert client.wait_until(lambda: robot.diag[-1][0] > t_done + 0.6, 5), "no diagnostics after the corruption"
+    counted = int(robot.latest("crc_errors"))
+    # lowstate is best effort, keep last 2 in realtime (a control loop wants the newest state, not every one): a
+    # stall of the bridge's executor longer than 2 states overwrites samples it never sees, corrupted or valid
+    # (on a loaded machine 24 of the 25 arrived). Each one that arrived is counted; none was used: every corrupted
+    # state says the robot is upside down, so one used is a tilt fault and DAMPING.
+    print(f"\n{counted} of 25 corrupted lowstates counted")
+    assert 15 <= counted <= 25, robot.diag[-1]
+    assert robot.phase() in ("POLICY", "HOLD") and not robot.latest("last_fault").startswith("tilt"), \
         f"a state with a wrong CRC was used: {robot.latest('last_fault')}"
 
 
