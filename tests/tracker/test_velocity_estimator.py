@@ -175,3 +175,44 @@ def test_training_physics_collection_records_what_the_env_estimate_was_fed(tmp_p
     assert len(data) == n >= 4 and all(r["cluster"] == "walk" for r in data)
     with pytest.raises(SystemExit, match="not a content cluster"):
         ve.collect_training({"straight": ve_policy}, [refs], None, [], steps=1, out=tmp_path / "x.npz", envs=2)
+
+
+def test_the_online_refit_brings_a_biased_estimate_back_to_the_gait(tmp_path, held_out_walks):
+    """``train --refit-estimator``: a velocity model that reads the walk expert's gait 30 % short in the training env
+    (its output layer scaled by 0.7) is re-fitted on the env's own ticks to within 10 % on the newest ticks, which the
+    fit did not see, and the env's estimate then runs the re-fitted weights; the saved model loads as the
+    estimator."""
+    from pathlib import Path
+
+    import torch
+
+    from tracker_node.controller import load_velocity_estimator
+    from tracker_node.policy import load_policy
+    from tracker_node.reference import ReferenceBank
+    from training.tracker import velocity_estimator as ve
+    from training.tracker.env import EnvConfig, TrackingEnv, drive
+
+    ck = torch.load("models/tracker/velocity_estimator/velocity_training_physics.pt", weights_only=True)
+    ck["state_dict"] = {k: v * 0.7 if k.startswith("4.") else v for k, v in ck["state_dict"].items()}
+    biased = tmp_path / "biased.pt"
+    torch.save(ck, biased)
+    policy, _ = load_policy(Path("models/tracker/anchor_experts/walk/policy.pt"))
+    env = TrackingEnv(ReferenceBank(list(held_out_walks)), EnvConfig(num_envs=8, nthread=1, policy=policy.cfg,
+                                                                     estimator=str(biased), seed=3))
+    refit = ve.OnlineRefit(biased, capacity=5000, share=1.0, steps=300, batch=128, lr=1e-3, holdout=0.2)
+    env.refit = refit
+    for _ in drive(env, policy, 250):
+        pass
+    assert refit.added == 250 * env.n  # one row per robot per control tick (the resets' first updates are not)
+    r = refit.fit()
+    print(f"\nheld-out scale {r['scale_before']:.3f} -> {r['scale_after']:.3f}")
+    assert r["scale_before"] < 0.8 and abs(r["scale_after"] - 1.0) < 0.1, r
+    assert r["heldout_mse_after"] < r["heldout_mse_before"]
+    env.odometry.velocity = refit.model()
+    x = np.random.default_rng(0).normal(size=(4, ck["history"], ck["features"]))
+    with torch.no_grad():
+        net_out = refit.net((torch.as_tensor(x.reshape(4, -1), dtype=torch.float32) - refit.mean) / refit.std)
+    assert np.allclose(env.odometry.velocity(x), net_out.numpy(), atol=1e-4)
+    refit.save(tmp_path / "estimator.pt", iteration=1)
+    again = load_velocity_estimator(tmp_path / "estimator.pt")
+    assert np.allclose(again(x), env.odometry.velocity(x), atol=1e-6) and again.meta["refit"]["fits"] == [r]

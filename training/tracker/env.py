@@ -26,7 +26,7 @@ from g1_sim_bridge.randomization import RandomizationRanges
 from styleg1_common.geometry import (gravity_in_base_wxyz, quat_mul, quat_to_matrix_wxyz, random_small_rotation,
                                      rpy_from_wxyz, xyzw_to_wxyz, yaw_frame_wxyz, yaw_from_wxyz)
 from tracker_node.controller import load_velocity_estimator
-from tracker_node.estimator import FootKinematics, LegOdometry
+from tracker_node.estimator import FootKinematics, LegOdometry, heading_rotate
 from tracker_node.policy import PolicyConfig, ProprioHistory, action_to_target, assemble, proprio_frame
 from tracker_node.reference import ReferenceBank
 from training.tracker.rewards import ERRORS, RewardWeights, TrackingSample, reward
@@ -82,6 +82,8 @@ class TrackingEnv:
                                     velocity=load_velocity_estimator(cfg.estimator))
         self.kinematics = FootKinematics()
         self.recorder = None  # an `EpisodeRecorder` keeps what the estimate was fed, per episode (velocity_estimator)
+        self.refit = None     # an `OnlineRefit` gets every tick's velocity-model input and true velocity
+        self.prev_root_xy = np.zeros((self.n, 2))  # the true pelvis xy at the last estimate update
         assert tuple(END_EFFECTOR_BODIES[:4]) == (*FOOT_BODIES, *HAND_BODIES)
         self.qadr, self.dadr = self.sim.idx.qpos_adr, self.sim.idx.dof_adr
         self.rng = np.random.default_rng(cfg.seed)
@@ -166,6 +168,7 @@ class TrackingEnv:
     def _proprio(self, ids: np.ndarray | None = None) -> np.ndarray:
         """What the policy senses; with randomisation on, with the bridge's sensor noise (`G1Sim.state`). The state
         estimate is updated from the same sensed orientation."""
+        tick = ids is None  # a control tick of every robot (not a reset's first update)
         ids = np.arange(self.n) if ids is None else ids
         qp, qv = self.sim.qpos[ids], self.sim.qvel[ids]
         quat, gyro, q, dq = qp[:, 3:7], qv[:, 3:6], qp[:, self.qadr], qv[:, self.dadr]
@@ -183,6 +186,10 @@ class TrackingEnv:
         if self.cfg.randomize:
             acc = acc + self.rng.normal(0.0, self.cfg.ranges.acc_noise, acc.shape)
         self.odometry.update(feet_b, quat, ids, acc=acc, gyro=gyro, q=q, dq=dq)
+        if self.refit is not None and tick:
+            v = (qp[:, 0:2] - self.prev_root_xy) / self.pcfg.control_dt
+            self.refit.observe(self.odometry.window, heading_rotate(v, yaw_from_wxyz(quat), inverse=True))
+        self.prev_root_xy[ids] = qp[:, 0:2]
         if self.recorder is not None:
             self.recorder.record(ids, time=self.t[ids], quat_wxyz=quat, gyro=gyro, q=q, dq=dq, acc=acc,
                                  root_pos=qp[:, 0:3], root_quat_wxyz=qp[:, 3:7])

@@ -139,11 +139,13 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
           log=print, reset_std: float | None = None, init: Path | None = None, critic_warmup: int = 0,
-          anchor_weights: tuple[float, float] | None = None) -> dict:
+          anchor_weights: tuple[float, float] | None = None, refit_every: int = 0) -> dict:
     """PPO on ``refs`` into ``out`` (resumed from its checkpoint.pt); ``critic_warmup``: the run's first iterations
     train the value function alone (at lr 1e-3), for a warm start whose critic does not know the policy (a DAgger
     student's critic was never trained: PPO on its advantages degraded the policy's tracking); ``anchor_weights``:
-    the anchor position and heading terms' weights (``RewardWeights.anchored``) for an anchor-observing policy."""
+    the anchor position and heading terms' weights (``RewardWeights.anchored``) for an anchor-observing policy;
+    ``refit_every``: every that many iterations the env's velocity model is re-fitted to the policy's current gait
+    (`velocity_estimator.OnlineRefit`), kept as ``estimator.pt`` in ``out`` and resumed from there."""
     d = distributed.init(device or device_default())
     device = distributed.device_for(device or device_default())
     main_rank = d.is_main
@@ -158,7 +160,21 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
     if policy_cfg.anchor:  # the path is rewarded where it is observed
         env_cfg = replace(env_cfg, rewards=RewardWeights.anchored(*(anchor_weights or ())))
     env_cfg = replace(env_cfg, **(env_overrides or {}))
+    refit = None
+    if refit_every > 0:
+        if not policy_cfg.anchor or env_cfg.estimator == "kinematic":
+            raise ValueError("re-fitting the estimate needs an anchor-observing policy and a velocity model "
+                             "(--anchor --estimator learned | PATH)")
+        from styleg1_common.paths import deployed_velocity_estimator
+        from training.tracker.velocity_estimator import OnlineRefit
+
+        start = out / "estimator.pt" if (out / "estimator.pt").is_file() else \
+            (deployed_velocity_estimator() if env_cfg.estimator == "learned" else Path(env_cfg.estimator))
+        refit = OnlineRefit(start, seed=seed + 1000 * d.rank)
+        env_cfg = replace(env_cfg, estimator=str(start))
+        log(f"[tracker] the velocity model re-fitted every {refit_every} iterations, from {start}")
     env = TrackingEnv(bank, env_cfg)
+    env.refit = refit
     policy = TrackerPolicy(policy_cfg)
     ppo = PPO(policy, ppo_cfg, device=device)
     start_iter, samples = 0, 0
@@ -221,6 +237,12 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
             for g in ppo.opt.param_groups:
                 g["lr"] = ppo.lr
             upd["lr"] = ppo.lr
+        if refit is not None and (it + 1) % refit_every == 0:
+            r = refit.fit()
+            if r is not None:
+                env.odometry.velocity = refit.model()
+                log(f"[tracker] estimate re-fitted on {r['ticks']} ticks: held-out scale {r['scale_before']:.3f} -> "
+                    f"{r['scale_after']:.3f}, MSE {r['heldout_mse_before']:.4f} -> {r['heldout_mse_after']:.4f}")
         t2 = time.monotonic()
         n = batch["obs"].shape[0] * d.world  # the global batch
         samples += n
@@ -249,6 +271,8 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
                         "ref_failure": env.ref_failure.tolist()}, ck_path)
             save_policy(out / "policy.pt", policy, extra={"iteration": it + 1, "samples": samples,
                                                           "references": bank.names})
+            if refit is not None:
+                refit.save(out / "estimator.pt", iteration=it + 1)
             plot_curves(csv_path, out / "curves.png")
     if writer is not None:
         fh.close()
@@ -289,6 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--adaptive-refs", type=float, default=0.0, metavar="SHARE",
                     help="share of episode starts whose reference is drawn by its failure rate (moving average over "
                          "its episodes), the rest uniform over references (0: uniform; EnvConfig.adaptive_refs)")
+    ap.add_argument("--refit-estimator", type=int, default=0, metavar="EVERY",
+                    help="with --anchor and a velocity-model --estimator: re-fit that model to the policy's current "
+                         "gait every EVERY iterations on the env's own true velocities (velocity_estimator.OnlineRefit; "
+                         "kept as OUT/estimator.pt; 0: off)")
     ap.add_argument("--device", default=None)
     ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
     ap.add_argument("--critic-warmup", type=int, default=0,
@@ -306,6 +334,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--anchor-weights {args.anchor_weights}: non-negative, summing to less than 1")
     if args.anchor_termination < 0:
         ap.error(f"--anchor-termination {args.anchor_termination}: a distance in metres, 0 for off")
+    if args.refit_estimator < 0 or (args.refit_estimator and (not args.anchor or args.estimator == "kinematic")):
+        ap.error(f"--refit-estimator {args.refit_estimator}: a number of iterations, with --anchor and a velocity "
+                 "model --estimator (learned or a path)")
     if not 0.0 <= args.adaptive_refs <= 1.0:
         ap.error(f"--adaptive-refs {args.adaptive_refs}: a share between 0 and 1")
     if args.content_cluster:
@@ -325,6 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
                  PolicyConfig(use_preview=not args.no_preview, anchor=args.anchor), device=args.device, reset_std=args.reset_std,
                  init=args.init, critic_warmup=args.critic_warmup, anchor_weights=args.anchor_weights,
+                 refit_every=args.refit_estimator,
                  env_overrides={"anchor_error": args.anchor_termination, "estimator": args.estimator,
                                 "adaptive_refs": args.adaptive_refs})
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))

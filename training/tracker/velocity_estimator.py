@@ -152,6 +152,110 @@ def collect_training(experts: dict[str, Path], refs: list[Path], split: str | No
     return save_rollouts(rows, out, ",".join(f"{c}={p}" for c, p in experts.items()))
 
 
+class OnlineRefit:
+    """A training env's velocity model kept fitted to the gait its policy walks now (``training.tracker.train
+    --refit-estimator``), as a robot's odometry is re-calibrated against motion capture when its gait changes: a
+    model fitted to one set of gaits reads a policy that drifts off them short (measured: 1.002 -> 0.930 over 900
+    PPO iterations of the run teacher), the policy then believes it is behind and over-runs.
+
+    The env hands over, every control tick, each robot's input window (as `LegOdometry` filled it) and its true planar
+    pelvis velocity in the IMU heading frame, the label `rollout_features` makes from a recorded rollout; a ``share``
+    of the robots is kept per tick, the newest ``capacity`` ticks in all. ``fit`` holds out the newest ``holdout`` of
+    them (the gait of now, unseen by the fit), fine-tunes on the rest for ``steps`` AdamW steps pulled toward the
+    starting weights (``anchor`` x the squared distance, L2-SP; the input normalisation stays the checkpoint's), and
+    loads the result into the env's estimate. Its figures on the held-out ticks, before and after: the MSE and the
+    **scale**, the estimated over the true velocity projected on the true one (1 = no lag)."""
+
+    def __init__(self, path: Path, capacity: int = 40_000, share: float = 0.125, steps: int = 100, batch: int = 512,
+                 lr: float = 3e-4, anchor: float = 1e-3, holdout: float = 0.15, seed: int = 0):
+        import torch
+
+        from tracker_node.estimator import VELOCITY_FEATURES, velocity_net
+
+        self.path = Path(path)
+        ck = torch.load(self.path, map_location="cpu", weights_only=True)
+        if ck.get("features") != VELOCITY_FEATURES:
+            raise ValueError(f"{path}: trained on {ck.get('features')} features per tick, the estimator gives "
+                             f"{VELOCITY_FEATURES}")
+        self.ck = ck
+        self.net = velocity_net(ck["history"] * VELOCITY_FEATURES, tuple(ck["hidden"]))
+        self.net.load_state_dict(ck["state_dict"])
+        self.theta0 = [p.detach().clone() for p in self.net.parameters()]
+        self.mean, self.std = ck["mean"].float(), ck["std"].float()
+        self.opt = torch.optim.AdamW(self.net.parameters(), lr, weight_decay=0.0)
+        self.X = np.zeros((capacity, ck["history"] * VELOCITY_FEATURES), np.float32)
+        self.Y = np.zeros((capacity, 2), np.float32)
+        self.capacity, self.share, self.steps, self.batch = capacity, share, steps, batch
+        self.anchor, self.holdout = anchor, holdout
+        self.added = 0   # ticks observed in all (the buffer holds the newest `capacity`)
+        self.fits: list[dict] = list(ck.get("meta", {}).get("refit", {}).get("fits", []))
+        self.rng = np.random.default_rng(seed)
+
+    def observe(self, windows: np.ndarray, velocity: np.ndarray) -> None:
+        """(N, history, F) the robots' input windows, (N, 2) their true velocity in the IMU heading frame."""
+        keep = np.where(self.rng.random(len(windows)) < self.share)[0]
+        idx = (self.added + np.arange(len(keep))) % self.capacity
+        self.X[idx] = windows[keep].reshape(len(keep), -1)
+        self.Y[idx] = velocity[keep]
+        self.added += len(keep)
+
+    def _scores(self, X, Y) -> tuple[float, float]:
+        import torch
+
+        with torch.no_grad():
+            p = self.net(X)
+        mse = torch.nn.functional.mse_loss(p, Y).item()
+        return mse, float((p * Y).sum() / (Y * Y).sum().clamp_min(1e-9))
+
+    def fit(self) -> dict | None:
+        """One re-fit (None while the buffer holds too few ticks); the env's estimate gets the new weights."""
+        import torch
+
+        n = min(self.added, self.capacity)
+        if n < 4 * self.batch:
+            return None
+        order = (self.added - n + np.arange(n)) % self.capacity  # oldest first
+        cut = int(n * (1.0 - self.holdout))
+        X = (torch.from_numpy(self.X[order]) - self.mean) / self.std
+        Y = torch.from_numpy(self.Y[order])
+        Xt, Yt, Xh, Yh = X[:cut], Y[:cut], X[cut:], Y[cut:]
+        mse0, scale0 = self._scores(Xh, Yh)
+        self.net.train()
+        for _ in range(self.steps):
+            b = torch.from_numpy(self.rng.integers(0, cut, self.batch))
+            loss = torch.nn.functional.mse_loss(self.net(Xt[b]), Yt[b])
+            if self.anchor > 0:
+                loss = loss + self.anchor * sum(((p - p0) ** 2).sum() for p, p0 in zip(self.net.parameters(),
+                                                                                        self.theta0))
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+        self.net.eval()
+        mse1, scale1 = self._scores(Xh, Yh)
+        r = {"ticks": int(n), "heldout_mse_before": mse0, "heldout_mse_after": mse1, "scale_before": scale0,
+             "scale_after": scale1}
+        self.fits.append(r)
+        return r
+
+    def model(self):
+        """The current weights as the estimator runs them (`tracker_node.estimator.VelocityModel`)."""
+        from tracker_node.estimator import VelocityModel
+
+        layers = [(m.weight.detach().numpy().T.astype(np.float32).copy(), m.bias.detach().numpy().astype(np.float32))
+                  for m in self.net if hasattr(m, "weight")]
+        return VelocityModel(layers, self.mean.numpy(), self.std.numpy(), int(self.ck["history"]),
+                             dict(self.ck.get("meta", {})))
+
+    def save(self, out: Path, **meta) -> None:
+        """A velocity model checkpoint (the format `train` writes), its re-fits in ``meta["refit"]``."""
+        import torch
+
+        m = dict(self.ck.get("meta", {}))
+        m["refit"] = {"from": str(m.get("refit", {}).get("from", self.path)), "fits": self.fits, **meta}
+        torch.save({**{k: v for k, v in self.ck.items() if k not in ("state_dict", "meta")},
+                    "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()}, "meta": m}, out)
+
+
 def save_rollouts(rows: list[dict], out: Path, policy: str) -> int:
     lengths = np.array([len(r["time"]) for r in rows])
     out.parent.mkdir(parents=True, exist_ok=True)
