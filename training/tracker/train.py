@@ -240,9 +240,11 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
         if refit is not None and (it + 1) % refit_every == 0:
             r = refit.fit()
             if r is not None:
+                distributed.broadcast_module(refit.net)  # every rank runs rank 0's re-fit (its data, its weights)
                 env.odometry.velocity = refit.model()
                 log(f"[tracker] estimate re-fitted on {r['ticks']} ticks: held-out scale {r['scale_before']:.3f} -> "
-                    f"{r['scale_after']:.3f}, MSE {r['heldout_mse_before']:.4f} -> {r['heldout_mse_after']:.4f}")
+                    f"{r['scale_after']:.3f}, projection {r['projection_before']:.3f} -> {r['projection_after']:.3f}, "
+                    f"MSE {r['heldout_mse_before']:.4f} -> {r['heldout_mse_after']:.4f}")
         t2 = time.monotonic()
         n = batch["obs"].shape[0] * d.world  # the global batch
         samples += n

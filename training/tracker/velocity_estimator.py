@@ -160,11 +160,14 @@ class OnlineRefit:
 
     The env hands over, every control tick, each robot's input window (as `LegOdometry` filled it) and its true planar
     pelvis velocity in the IMU heading frame, the label `rollout_features` makes from a recorded rollout; a ``share``
-    of the robots is kept per tick, the newest ``capacity`` ticks in all. ``fit`` holds out the newest ``holdout`` of
-    them (the gait of now, unseen by the fit), fine-tunes on the rest for ``steps`` AdamW steps pulled toward the
+    of the robots (drawn anew each tick) is kept, the newest ``capacity`` ticks in all. ``fit`` holds out the newest
+    ``holdout`` of them (the gait of now, unseen by the fit), fine-tunes on the rest for ``steps`` AdamW steps pulled toward the
     starting weights (``anchor`` x the squared distance, L2-SP; the input normalisation stays the checkpoint's), and
-    loads the result into the env's estimate. Its figures on the held-out ticks, before and after: the MSE and the
-    **scale**, the estimated over the true velocity projected on the true one (1 = no lag)."""
+    loads the result into the env's estimate. Its figures on the held-out ticks, before and after: the MSE, the
+    **scale**, the mean estimated velocity projected on the mean true one over its square (the displacement ratio of
+    those ticks in the heading frame: 1 = no lag), and the **projection** sum(estimate . truth) / sum(truth . truth)
+    per tick (below 1 even for an unbiased estimate: a least-squares fit shrinks toward the mean where its inputs do
+    not tell the velocity)."""
 
     def __init__(self, path: Path, capacity: int = 40_000, share: float = 0.125, steps: int = 100, batch: int = 512,
                  lr: float = 3e-4, anchor: float = 1e-3, holdout: float = 0.15, seed: int = 0):
@@ -193,19 +196,22 @@ class OnlineRefit:
 
     def observe(self, windows: np.ndarray, velocity: np.ndarray) -> None:
         """(N, history, F) the robots' input windows, (N, 2) their true velocity in the IMU heading frame."""
-        keep = np.where(self.rng.random(len(windows)) < self.share)[0]
+        # the same count every tick (every rank of a distributed run re-fits at the same iterations)
+        keep = np.sort(self.rng.choice(len(windows), max(1, round(self.share * len(windows))), replace=False))
         idx = (self.added + np.arange(len(keep))) % self.capacity
         self.X[idx] = windows[keep].reshape(len(keep), -1)
         self.Y[idx] = velocity[keep]
         self.added += len(keep)
 
-    def _scores(self, X, Y) -> tuple[float, float]:
+    def _scores(self, X, Y) -> dict:
         import torch
 
         with torch.no_grad():
             p = self.net(X)
-        mse = torch.nn.functional.mse_loss(p, Y).item()
-        return mse, float((p * Y).sum() / (Y * Y).sum().clamp_min(1e-9))
+        mp, my = p.mean(0), Y.mean(0)
+        return {"heldout_mse": torch.nn.functional.mse_loss(p, Y).item(),
+                "scale": float((mp * my).sum() / (my * my).sum().clamp_min(1e-9)),
+                "projection": float((p * Y).sum() / (Y * Y).sum().clamp_min(1e-9))}
 
     def fit(self) -> dict | None:
         """One re-fit (None while the buffer holds too few ticks); the env's estimate gets the new weights."""
@@ -219,7 +225,7 @@ class OnlineRefit:
         X = (torch.from_numpy(self.X[order]) - self.mean) / self.std
         Y = torch.from_numpy(self.Y[order])
         Xt, Yt, Xh, Yh = X[:cut], Y[:cut], X[cut:], Y[cut:]
-        mse0, scale0 = self._scores(Xh, Yh)
+        before = self._scores(Xh, Yh)
         self.net.train()
         for _ in range(self.steps):
             b = torch.from_numpy(self.rng.integers(0, cut, self.batch))
@@ -231,9 +237,9 @@ class OnlineRefit:
             loss.backward()
             self.opt.step()
         self.net.eval()
-        mse1, scale1 = self._scores(Xh, Yh)
-        r = {"ticks": int(n), "heldout_mse_before": mse0, "heldout_mse_after": mse1, "scale_before": scale0,
-             "scale_after": scale1}
+        after = self._scores(Xh, Yh)
+        r = {"ticks": int(n), **{f"{k}_before": v for k, v in before.items()},
+             **{f"{k}_after": v for k, v in after.items()}}
         self.fits.append(r)
         return r
 
