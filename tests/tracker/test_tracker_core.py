@@ -125,6 +125,12 @@ def test_each_reward_term_pays_one_for_perfect_tracking_and_less_for_its_own_err
         _, t = reward(replace(perfect, **change), alive, weights)
         assert t[name] < 1.0 and all(v == 1.0 for k, v in t.items() if k != name), (name, t)
     assert reward(perfect, np.ones(n, bool))[1]["alive"] == 0.0
+    # a sharper anchor kernel (train --anchor-scales): 0.3 m off is exp(-25 * 0.09) instead of exp(-4 * 0.09)
+    sharp = RewardWeights.anchored(0.2, 0.08, pos_scale=25.0)
+    t4 = reward(replace(perfect, anchor_xy=z(2) + [0.3, 0.0]), alive, weights)[1]["anchor_pos"]
+    t25 = reward(replace(perfect, anchor_xy=z(2) + [0.3, 0.0]), alive, sharp)[1]["anchor_pos"]
+    assert np.allclose(t4, np.exp(-4 * 0.09)) and np.allclose(t25, np.exp(-25 * 0.09))
+    assert sharp.anchor_heading.scale == weights.anchor_heading.scale and sharp.anchor_pos.weight == 0.2
 
 
 def test_env_rewards_follow_the_paper_table(ref):

@@ -36,13 +36,15 @@ class RewardWeights:
     anchor_heading: Term = Term(0.0, 4.0)   # pelvis heading error (rad^2): std 0.5 rad
 
     @staticmethod
-    def anchored(pos: float = 0.12, heading: float = 0.08) -> "RewardWeights":
-        """The paper's terms scaled by 1 - pos - heading, plus the anchor terms with these weights."""
+    def anchored(pos: float = 0.12, heading: float = 0.08, pos_scale: float | None = None,
+                 heading_scale: float | None = None) -> "RewardWeights":
+        """The paper's terms scaled by 1 - pos - heading, plus the anchor terms with these weights (and kernel
+        scales: the defaults' std 0.5 m / 0.5 rad unless given)."""
         base = RewardWeights()
         k = 1.0 - pos - heading
         scaled = {f.name: Term(getattr(base, f.name).weight * k, getattr(base, f.name).scale) for f in fields(base)}
-        scaled["anchor_pos"] = Term(pos, base.anchor_pos.scale)
-        scaled["anchor_heading"] = Term(heading, base.anchor_heading.scale)
+        scaled["anchor_pos"] = Term(pos, base.anchor_pos.scale if pos_scale is None else pos_scale)
+        scaled["anchor_heading"] = Term(heading, base.anchor_heading.scale if heading_scale is None else heading_scale)
         return RewardWeights(**scaled)
 
     def items(self) -> list[tuple[str, Term]]:

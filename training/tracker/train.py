@@ -139,11 +139,13 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
           seed: int = 0, save_every: int = 10, policy_cfg: PolicyConfig = PolicyConfig(),
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
           log=print, reset_std: float | None = None, init: Path | None = None, critic_warmup: int = 0,
-          anchor_weights: tuple[float, float] | None = None, refit_every: int = 0) -> dict:
+          anchor_weights: tuple[float, float] | None = None, refit_every: int = 0,
+          anchor_scales: tuple[float, float] | None = None) -> dict:
     """PPO on ``refs`` into ``out`` (resumed from its checkpoint.pt); ``critic_warmup``: the run's first iterations
     train the value function alone (at lr 1e-3), for a warm start whose critic does not know the policy (a DAgger
     student's critic was never trained: PPO on its advantages degraded the policy's tracking); ``anchor_weights``:
-    the anchor position and heading terms' weights (``RewardWeights.anchored``) for an anchor-observing policy;
+    the anchor position and heading terms' weights (``RewardWeights.anchored``) for an anchor-observing policy,
+    ``anchor_scales`` their kernels' scales;
     ``refit_every``: every that many iterations the env's velocity model is re-fitted to the policy's current gait
     (`velocity_estimator.OnlineRefit`), kept as ``estimator.pt`` in ``out`` and resumed from there."""
     d = distributed.init(device or device_default())
@@ -158,7 +160,8 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
     # each rank its own environments: a seed of its own (rank 0 = the single-process run)
     env_cfg = EnvConfig(num_envs=num_envs, nthread=nthread, seed=seed + 1000 * d.rank, policy=policy_cfg)
     if policy_cfg.anchor:  # the path is rewarded where it is observed
-        env_cfg = replace(env_cfg, rewards=RewardWeights.anchored(*(anchor_weights or ())))
+        env_cfg = replace(env_cfg, rewards=RewardWeights.anchored(*(anchor_weights or (0.12, 0.08)),
+                                                                  *(anchor_scales or (None, None))))
     env_cfg = replace(env_cfg, **(env_overrides or {}))
     refit = None
     if refit_every > 0:
@@ -305,6 +308,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--anchor-weights", type=float, nargs=2, default=None, metavar=("POS", "HEADING"),
                     help="with --anchor: the anchor position and heading reward weights (default 0.12 0.08; the "
                          "paper's terms are scaled so that all weights sum to 1)")
+    ap.add_argument("--anchor-scales", type=float, nargs=2, default=None, metavar=("POS", "HEADING"),
+                    help="with --anchor: the anchor terms' kernel scales, exp(-scale * error) with the error in m^2 / "
+                         "rad^2 (default 4 4: std 0.5 m / 0.5 rad; BeyondMimic's 0.3 m is 11)")
     ap.add_argument("--anchor-termination", type=float, default=0.0, metavar="M",
                     help="end an episode when the true pelvis is more than M metres (horizontal) from the "
                          "reference's (0: off)")
@@ -330,6 +336,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="more reference folders (no split filter; --contents / --content-cluster / --clusters apply), "
                          "e.g. generated stylized references")
     args = ap.parse_args(argv)
+    if args.anchor_scales and (not args.anchor or min(args.anchor_scales) <= 0):
+        ap.error(f"--anchor-scales {args.anchor_scales}: positive, with --anchor")
     if args.anchor_weights and not args.anchor:
         ap.error("--anchor-weights needs --anchor (the anchor terms reward an anchor-observing policy)")
     if args.anchor_weights and (min(args.anchor_weights) < 0 or sum(args.anchor_weights) >= 1):
@@ -358,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
                  PolicyConfig(use_preview=not args.no_preview, anchor=args.anchor), device=args.device, reset_std=args.reset_std,
                  init=args.init, critic_warmup=args.critic_warmup, anchor_weights=args.anchor_weights,
-                 refit_every=args.refit_estimator,
+                 refit_every=args.refit_estimator, anchor_scales=args.anchor_scales,
                  env_overrides={"anchor_error": args.anchor_termination, "estimator": args.estimator,
                                 "adaptive_refs": args.adaptive_refs})
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
