@@ -323,8 +323,8 @@ def main(argv: list[str] | None = None) -> int:
                          "its episodes), the rest uniform over references (0: uniform; EnvConfig.adaptive_refs)")
     ap.add_argument("--refit-estimator", type=int, default=0, metavar="EVERY",
                     help="with --anchor and a velocity-model --estimator: re-fit that model to the policy's current "
-                         "gait every EVERY iterations on the env's own true velocities (velocity_estimator.OnlineRefit; "
-                         "kept as OUT/estimator.pt; 0: off)")
+                         "gait every EVERY iterations on the env's own true velocities "
+                         "(velocity_estimator.OnlineRefit; kept as OUT/estimator.pt; 0: off)")
     ap.add_argument("--device", default=None)
     ap.add_argument("--reset-std", type=float, default=None, help="set the policy's action std (e.g. on resume)")
     ap.add_argument("--critic-warmup", type=int, default=0,

@@ -161,13 +161,13 @@ class OnlineRefit:
     The env hands over, every control tick, each robot's input window (as `LegOdometry` filled it) and its true planar
     pelvis velocity in the IMU heading frame, the label `rollout_features` makes from a recorded rollout; a ``share``
     of the robots (drawn anew each tick) is kept, the newest ``capacity`` ticks in all. ``fit`` holds out the newest
-    ``holdout`` of them (the gait of now, unseen by the fit), fine-tunes on the rest for ``steps`` AdamW steps pulled toward the
-    starting weights (``anchor`` x the squared distance, L2-SP; the input normalisation stays the checkpoint's), and
-    loads the result into the env's estimate. Its figures on the held-out ticks, before and after: the MSE, the
-    **scale**, the mean estimated velocity projected on the mean true one over its square (the displacement ratio of
-    those ticks in the heading frame: 1 = no lag), and the **projection** sum(estimate . truth) / sum(truth . truth)
-    per tick (below 1 even for an unbiased estimate: a least-squares fit shrinks toward the mean where its inputs do
-    not tell the velocity)."""
+    ``holdout`` of them (the gait of now, unseen by the fit), fine-tunes on the rest for ``steps`` AdamW steps pulled
+    toward the starting weights (``anchor`` x the squared distance, L2-SP; the input normalisation stays the
+    checkpoint's); ``model`` gives the new weights as the env's estimate runs them. Its figures on the held-out
+    ticks, before and after: the MSE, the **scale**, the mean estimated velocity projected on the mean true one over
+    its square (the displacement ratio of those ticks in the heading frame: 1 = no lag), and the **projection**
+    sum(estimate . truth) / sum(truth . truth) per tick (below 1 even for an unbiased estimate: a least-squares fit
+    shrinks toward the mean where its inputs do not tell the velocity)."""
 
     def __init__(self, path: Path, capacity: int = 40_000, share: float = 0.125, steps: int = 100, batch: int = 512,
                  lr: float = 3e-4, anchor: float = 1e-3, holdout: float = 0.15, seed: int = 0):
@@ -214,7 +214,7 @@ class OnlineRefit:
                 "projection": float((p * Y).sum() / (Y * Y).sum().clamp_min(1e-9))}
 
     def fit(self) -> dict | None:
-        """One re-fit (None while the buffer holds too few ticks); the env's estimate gets the new weights."""
+        """One re-fit (None while the buffer holds too few ticks): its held-out figures, before and after."""
         import torch
 
         n = min(self.added, self.capacity)
@@ -247,10 +247,8 @@ class OnlineRefit:
         """The current weights as the estimator runs them (`tracker_node.estimator.VelocityModel`)."""
         from tracker_node.estimator import VelocityModel
 
-        layers = [(m.weight.detach().numpy().T.astype(np.float32).copy(), m.bias.detach().numpy().astype(np.float32))
-                  for m in self.net if hasattr(m, "weight")]
-        return VelocityModel(layers, self.mean.numpy(), self.std.numpy(), int(self.ck["history"]),
-                             dict(self.ck.get("meta", {})))
+        return VelocityModel.from_net(self.net, self.mean, self.std, int(self.ck["history"]),
+                                      dict(self.ck.get("meta", {})))
 
     def save(self, out: Path, **meta) -> None:
         """A velocity model checkpoint (the format `train` writes), its re-fits in ``meta["refit"]``."""

@@ -184,10 +184,16 @@ class VelocityModel:
                              f"{VELOCITY_FEATURES}")
         net = velocity_net(ck["history"] * VELOCITY_FEATURES, tuple(ck["hidden"]))
         net.load_state_dict(ck["state_dict"])  # checks the shapes against the recorded architecture
+        return cls.from_net(net, ck["mean"], ck["std"], int(ck["history"]), dict(ck.get("meta", {})))
+
+    @classmethod
+    def from_net(cls, net, mean, std, history: int, meta: dict) -> "VelocityModel":
+        """A `velocity_net` (torch) with its input normalisation, as the estimator runs it."""
+        import torch
+
         layers = [(m.weight.detach().numpy().T.astype(np.float32).copy(), m.bias.detach().numpy().astype(np.float32))
                   for m in net if isinstance(m, torch.nn.Linear)]
-        return cls(layers, ck["mean"].numpy().astype(np.float32), ck["std"].numpy().astype(np.float32),
-                   int(ck["history"]), dict(ck.get("meta", {})))
+        return cls(layers, mean.numpy().astype(np.float32), std.numpy().astype(np.float32), int(history), meta)
 
     def __call__(self, window: np.ndarray) -> np.ndarray:
         """(M, history, VELOCITY_FEATURES) -> (M, 2) velocity in the heading frame."""
