@@ -7,7 +7,7 @@ PYTEST_ARGS ?=
 .PHONY: soak
 .PHONY: setup demo test bench trial references train-tracker evaluate-tracker evaluate evaluate-generator clean help \
 	stylized-refs train-sp-stylized train-experts distill-tracker train-generator data \
-	train-content-experts distill-content distill-anchor evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts train-anchor-run-path \
+	train-content-experts distill-content distill-anchor distill-path evaluate-tracker-contents train-content-sp stylized-test-refs train-anchor-experts train-anchor-run-path \
 	train-anchor-run-path-gen stylized-val-refs \
 	evaluate-tracker-table3 evaluate-tracker-walks evaluate-style-on-robot velocity-estimator velocity-estimator-training-physics
 
@@ -121,7 +121,7 @@ stylized-val-refs: references
 	@$(ENV) && python -m training.tracker.stylized_refs --split val --contents run dash --guidance 0.5 1.0 --per-clip 3 \
 		--out .cache/stylized_val_run
 
-# the deployed policy: DAgger from the anchor experts (walk, run) and the gesture content expert (no anchor: it reads the
+# the policy deployed before the path generalist: DAgger from the anchor experts (walk, run) and the gesture content expert (no anchor: it reads the
 # student's observation without the anchor block) into one anchor-observing student, warm-started from the walk
 # anchor expert, on real + generated references; resumed from its checkpoint, ANCHOR_DISTILL_ITERS more iterations
 ANCHOR_DISTILL_ITERS ?= 2000
@@ -131,6 +131,22 @@ distill-anchor: stylized-refs
 		--expert gesture=models/tracker/content_experts/gesture/policy.pt --refs .cache/references \
 		--split models/eval/split.json:train --extra-refs .cache/references_stylized \
 		--init models/tracker/anchor_experts/walk/policy.pt --out models/tracker/anchor_generalist --iters $(ANCHOR_DISTILL_ITERS)
+
+# the deployed policy: the anchor generalist (its warm start) distilled further from the experts tuned on the path
+# (walk: the sharper anchor kernel, iteration 400; run: the calibrated anchor; generated runs: run_path_gen 1500; the
+# gesture content expert), observing its anchor through the training-physics velocity model as those experts did;
+# resumed from its checkpoint, PATH_DISTILL_ITERS more iterations. Refit the deployed estimate after it
+# (`make velocity-estimator`: it collects with the deployed policy)
+PATH_DISTILL_ITERS ?= 1200
+distill-path: stylized-refs
+	@$(ENV) && python -m training.tracker.distill \
+		--expert walk=models/tracker/anchor_experts/walk_path_sharp/policy_it400.pt \
+		--expert run=models/tracker/anchor_experts/run_path_cal/policy.pt \
+		--expert run:generated=models/tracker/anchor_experts/run_path_gen/policy_it1500.pt \
+		--expert gesture=models/tracker/content_experts/gesture/policy.pt --refs .cache/references \
+		--split models/eval/split.json:train --extra-refs .cache/references_stylized \
+		--estimator models/tracker/velocity_estimator/velocity_training_physics.pt \
+		--init models/tracker/anchor_generalist/policy.pt --out models/tracker/path_generalist --iters $(PATH_DISTILL_ITERS)
 
 # the state estimate's learned slip correction (models/tracker/velocity_estimator): rollouts of the deployed policy
 # steered by the true pose, the travelling clusters and the gestures apart, on the train / val / test split (2 / 1 / 1
@@ -194,10 +210,13 @@ evaluate-tracker-table3: stylized-test-refs
 
 # the held-out test split of every content, per-content table; TRACKER_POLICY a policy.pt or an experts folder
 # (default: the deployed policy, styleg1_common.paths.DEPLOYED_TRACKER_POLICY)
-TRACKER_POLICY ?= models/tracker/anchor_generalist/policy.pt
+TRACKER_POLICY ?= models/tracker/path_generalist/policy.pt
+# the pose estimate the anchor reads: learned (the deployed slip correction), kinematic, or a velocity model's path
+TRACKER_ESTIMATOR ?= learned
 evaluate-tracker: references
 	@$(ENV) && python -m training.tracker.evaluate --policy $(TRACKER_POLICY) --refs .cache/references \
-		--split models/eval/split.json:test --rollouts $(TRACKER_ROLLOUTS) --out runs/tracker_eval_contents.json
+		--split models/eval/split.json:test --rollouts $(TRACKER_ROLLOUTS) --estimator $(TRACKER_ESTIMATOR) \
+		--out runs/tracker_eval_contents.json
 evaluate-tracker-contents: evaluate-tracker
 
 # the walk generalist's record on the test split's walks

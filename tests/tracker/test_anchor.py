@@ -234,7 +234,7 @@ def test_the_anchor_policy_keeps_its_heading_and_drifts_when_its_anchor_is_zeroe
     """The deployed policy (an anchor-observing DAgger student) on six held-out walks (retargeted here; no
     randomisation, no pushes): it walks where the reference goes, and with its anchor block zeroed (it then believes
     it is on the path) it drifts off. Measured (the deployed estimate, learned slip correction): median |heading
-    error of the displacement| 1.2 deg with the anchor, 17.8 deg zeroed. Fed the true pose instead of its estimate
+    error of the displacement| 0.5 deg with the anchor, 25.5 deg zeroed. Fed the true pose instead of its estimate
     (motion capture), its estimate error is nil."""
     import json
     from pathlib import Path

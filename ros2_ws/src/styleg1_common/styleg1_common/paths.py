@@ -19,7 +19,7 @@ def repo_root() -> Path:
 
 # The tracking policy the graph deploys (tracker_node's default, auto lambda's predictor, the evaluations): one
 # place, so that shipping a better policy is a one-line change.
-DEPLOYED_TRACKER_POLICY = "models/tracker/anchor_generalist/policy.pt"
+DEPLOYED_TRACKER_POLICY = "models/tracker/path_generalist/policy.pt"
 
 # The state estimate's learned slip correction (tracker_node.estimator.VelocityModel) the tracker runs by default.
 DEPLOYED_VELOCITY_ESTIMATOR = "models/tracker/velocity_estimator/velocity.pt"
