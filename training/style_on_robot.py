@@ -194,7 +194,7 @@ def stages(a) -> int:
             j1 = row["judges"][0]
             print(f"[style_on_robot] lambda {lam:g} {stage}: n {len(items)} SRA {100 * j1['SRA']:.1f} % "
                   f"CRA {100 * j1['CRA']:.1f} % FMD {j1['fmd_to_real']:.0f} ({time.monotonic() - t0:.0f} s)", flush=True)
-    res = {"command": "python -m training.style_on_robot stages " + " ".join(a.argv), "actions": len(acts),
+    res = {"command": "python -m training.style_on_robot " + " ".join(a.argv), "actions": len(acts),
            "policy": str(a.policy), "policy_sha": pol_sha, "generator_sha": gen_sha, "judges": [str(p) for p in JUDGES],
            "rows": rows, "seconds": time.monotonic() - t0}
     print(stage_table(res))
