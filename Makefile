@@ -121,9 +121,10 @@ stylized-val-refs: references
 	@$(ENV) && python -m training.tracker.stylized_refs --split val --contents run dash --guidance 0.5 1.0 --per-clip 3 \
 		--out .cache/stylized_val_run
 
-# the policy deployed before the path generalist: DAgger from the anchor experts (walk, run) and the gesture content expert (no anchor: it reads the
-# student's observation without the anchor block) into one anchor-observing student, warm-started from the walk
-# anchor expert, on real + generated references; resumed from its checkpoint, ANCHOR_DISTILL_ITERS more iterations
+# the policy deployed before the path generalist: DAgger from the anchor experts (walk, run) and the gesture content
+# expert (no anchor: it reads the student's observation without the anchor block) into one anchor-observing student,
+# warm-started from the walk anchor expert, on real + generated references; resumed from its checkpoint,
+# ANCHOR_DISTILL_ITERS more iterations
 ANCHOR_DISTILL_ITERS ?= 2000
 distill-anchor: stylized-refs
 	@$(ENV) && python -m training.tracker.distill --expert walk=models/tracker/anchor_experts/walk/policy.pt \
