@@ -11,7 +11,8 @@ frames before each splice must be the running reference's, and the largest joint
 must stay within 1.25x the running reference's own largest frame-to-frame step (measured: 0.66-1.07x over 18 splice
 frames of two walks offline, reports/evaluation/live_change.md). Bad change requests (no trial, NaN or out-of-range
 values, an unknown style, a splice the tracker has committed to) are refused with a message and the graph keeps
-serving.
+serving. The tracker never holds the robot for a stale state there: its stale unit in lockstep is the bridge's
+own pace between states when that is slower than the control period.
 """
 from __future__ import annotations
 
@@ -96,6 +97,11 @@ def test_lambda_changed_twice_during_one_walk(job):
     assert o.timings["track_s"] >= 0.9 * 3.0 * o.tracked_s, (o.timings, o.tracked_s)
     assert c1.splice_frame > c1.committed_frame and c2.splice_frame > c2.committed_frame
     assert c2.splice_frame > c1.splice_frame + 15
+    # the paced bridge's ~60 ms between states is its pace, not a stall: the tracker holds the robot only for a state
+    # later than 3x that pace (with 3 x 20 ms as the stale unit it held ~30 times a walk, each hold a status the
+    # director refused a change on; a loaded 2-core machine stalls a state past 180 ms rarely)
+    holds = [line for line in job.graph.nodes["tracker_node"].lines if "holding with damping" in line]
+    assert len(holds) <= 2, holds[:3]
     tracked = [s.reference_id for s in statuses if s.mode == TrackingStatus.MODE_TRACKING]
     assert tracked[-1] == c2.reference_id and c1.reference_id in tracked, sorted(set(tracked))
     for c, onto in ((c1, first), (c2, c1.reference_id)):

@@ -540,3 +540,19 @@ def test_stylized_references_are_served_as_the_node_serves(shared_data, tmp_path
     assert len(blob["references"]) == 1 and len(list(out.glob("gen-*.npz"))) == 1
     ref = next(iter(blob["references"].values()))
     assert ref["guidance"] == 1.0 and ref["style"] != ref["content"].split("_")[2]
+
+
+def test_the_stale_state_unit_follows_a_paced_lockstep_bridge_and_not_the_robot_clock():
+    from tracker_node.latency import stale_after_s
+
+    # realtime: the robot's clock, whatever the gaps were
+    assert stale_after_s("realtime", 0.02, 3, [0.06] * 25) == pytest.approx(0.06)
+    # lockstep at a third of the wall clock: a state every ~60 ms is the bridge's pace, stale only past 3x it
+    paced = [0.0605, 0.0598, 0.061, 0.0602, 0.083, 0.0601, 0.0604]
+    assert stale_after_s("lockstep", 0.02, 3, paced) == pytest.approx(3 * 0.0604)
+    assert stale_after_s("lockstep", 0.02, 3, paced) > 0.083  # the slowest healthy gap is not stale
+    # an unpaced lockstep bridge answers faster than the control period: the control period is the unit
+    assert stale_after_s("lockstep", 0.02, 3, [0.005] * 25) == pytest.approx(0.06)
+    # before 5 gaps are known: the longest seen, or 5 control periods
+    assert stale_after_s("lockstep", 0.02, 3, []) == pytest.approx(0.3)
+    assert stale_after_s("lockstep", 0.02, 3, [0.06, 0.15]) == pytest.approx(0.45)

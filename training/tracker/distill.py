@@ -80,7 +80,7 @@ def plot(csv_path: Path, png: Path) -> None:
 def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_envs: int = 192, steps: int = 24,
             init: Path | None = None, beta0: float = 0.5, beta_decay: float = 0.99, buffer: int = 60000,
             batch: int = 1024, updates: int = 8, lr: float = 1e-4, seed: int = 0, save_every: int = 10,
-            log=print, estimator: str = "kinematic") -> dict:
+            log=print, estimator: str = "kinematic", adaptive_refs: float = 0.0) -> dict:
     d = distributed.init("cpu")  # under torchrun: each rank its own environments, gradients averaged
     if not d.is_main:
         log = lambda *_a, **_k: None  # noqa: E731 - rank 0 alone logs and writes
@@ -98,7 +98,7 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
     expert_dims = {c: experts[c].cfg.obs_dim for c in names}
     bank = ReferenceBank(refs)
     env = TrackingEnv(bank, EnvConfig(num_envs=num_envs, nthread=1, seed=seed + 1000 * d.rank, policy=pcfg,
-                                      estimator=estimator))
+                                      estimator=estimator, adaptive_refs=adaptive_refs))
     student = TrackerPolicy(pcfg)
     opt = torch.optim.Adam(student.parameters(), lr=lr)
     rng = np.random.default_rng([seed, d.rank] if d.enabled else seed)
@@ -125,7 +125,7 @@ def distill(refs, experts: dict[str, TrackerPolicy], out: Path, iters: int, num_
         "experts": {c: int((ref_cluster == names.index(c)).sum()) for c in names}, "references": bank.names,
         "anchor": pcfg.anchor, "num_envs": num_envs, "steps": steps, "init": str(init) if init else None, "beta0": beta0,
         "beta_decay": beta_decay, "buffer": buffer, "batch": batch, "updates": updates, "lr": lr, "seed": seed,
-        "estimator": estimator},
+        "estimator": estimator, "adaptive_refs": adaptive_refs},
             indent=2))
     obs_dim = pcfg.obs_dim
     buf_obs = np.zeros((buffer, obs_dim), np.float32)
@@ -222,7 +222,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--estimator", default="kinematic",
                     help="the anchor's pose estimate in the training environment: kinematic (leg odometry alone), "
                          "learned (the deployed slip correction, as the robot runs it) or a velocity model's path")
+    ap.add_argument("--adaptive-refs", type=float, default=0.0,
+                    help="share of episode starts whose reference is drawn by its failure rate under the rollouts "
+                         "(BeyondMimic's adaptive sampling, over references; the rest uniform)")
     a = ap.parse_args(argv)
+    if not 0.0 <= a.adaptive_refs <= 1.0:
+        ap.error(f"--adaptive-refs {a.adaptive_refs} must be in [0, 1]")
     refs, skipped = training_references(a.refs, a.extra_refs, split=a.split, contents=a.contents)
     for s in skipped:
         print(f"[distill] skipping infeasible reference {s}")
@@ -238,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"[distill] {len(refs)} references, experts {sorted(experts)}")
     last = distill(refs, experts, a.out, a.iters, a.num_envs, a.steps, a.init, a.beta0, a.beta_decay, a.buffer,
-                   lr=a.lr, seed=a.seed, save_every=a.save_every, estimator=a.estimator)
+                   lr=a.lr, seed=a.seed, save_every=a.save_every, estimator=a.estimator,
+                   adaptive_refs=a.adaptive_refs)
     print(json.dumps(last))
     return 0
 

@@ -31,6 +31,7 @@ from .live import ClockRate, plan_splice
 
 RETRIES = 2           # a splice the tracker finds too late is planned once more (see _change)
 GEN_FPS = 20.0        # the generator's frame rate (human_motion.dataset.FPS)
+HOLD_WAIT_S = 1.0     # s a change waits for a running trial whose tracker holds the robot (a stalled state) to track again
 SERVICE = "/trial/change_style"
 GENERATE = "/trial/generate"
 GENERATE_TIMEOUT_S = 300.0  # one generation on a loaded machine (the main job's own bound for /style_gen/generate)
@@ -62,6 +63,7 @@ class TrialDirector:
         self.lock = threading.Lock()
         self.busy = threading.Lock()      # one change at a time
         self._tracking = TrackingStatus.MODE_TRACKING
+        self._hold = TrackingStatus.MODE_HOLD
         # status callbacks one at a time, in the order they arrive: on the reentrant group two executor threads could
         # finish them out of order and leave an older TRACKING status as the latest after the trial's final IDLE one
         self.node.create_subscription(TrackingStatus, "/tracker/status", self.on_status,
@@ -239,6 +241,15 @@ class TrialDirector:
                 raise ValueError(f"{name} {v} must be finite, in [0, 30] s (0 = default)")
         with self.lock:
             status = self.status
+        held_until = time.monotonic() + HOLD_WAIT_S
+        while status is not None and status[1].mode == self._hold and time.time() - status[0] <= 2.0:
+            # a running trial whose state stream stalled: the tracker holds the robot until the state comes back
+            if time.monotonic() > held_until:
+                raise ValueError(f"the tracker is holding the robot ({status[1].message}) for more than "
+                                 f"{HOLD_WAIT_S:g} s: no change until it tracks again")
+            time.sleep(0.01)
+            with self.lock:
+                status = self.status
         if status is None or status[1].mode != self._tracking or time.time() - status[0] > 2.0:
             why = "no /tracker/status received" if status is None else \
                 f"the tracker's last status is {('idle', 'tracking', 'hold', 'stopped')[min(status[1].mode, 3)]}" \

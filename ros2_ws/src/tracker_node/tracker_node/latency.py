@@ -37,3 +37,20 @@ class LatencyStats:
         off = np.asarray(self.offsets)
         return {"compute": pct(self.compute), "state_gap": pct(self.gap),
                 "state_age": pct(off - off.min()) if off.size else {}}
+
+
+def stale_after_s(mode: str, control_period: float, stale_periods: int, gaps) -> float:
+    """Wall time without a robot state after which the tracker counts the state as stale (and holds the robot).
+
+    Realtime: ``stale_periods`` control periods, the robot's own clock. Lockstep: the bridge's clock waits for each
+    answer, so the robot cannot fall while a state is late, and the bridge's own pace, not the control period, is
+    what a state is late against. A bridge paced slower than real time (``lockstep_speed:=0.33``: a state every
+    ~60 ms of wall time) would otherwise be "stale" between any two of its states (measured: 30 holds in one 9 s
+    walk at 61-65 ms, each a hold status on which the trial director refused a change). Lockstep uses the median of
+    ``gaps`` (recent wall times between consecutive states) when it is longer than the control period; until 5 gaps
+    are known, the longest one seen or 5 control periods, whichever is longer."""
+    unit = control_period
+    if mode == "lockstep":
+        gaps = list(gaps)
+        unit = max(unit, float(np.median(gaps))) if len(gaps) >= 5 else max(5 * unit, max(gaps, default=0.0))
+    return stale_periods * unit

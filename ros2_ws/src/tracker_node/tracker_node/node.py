@@ -10,6 +10,7 @@ import json
 import threading
 import time
 import traceback
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,7 +37,7 @@ from styleg1_ros.realtime import (GcPauses, freeze_heap, lower_nice, parse_prior
                                    raise_thread_priority, threads_fifo)
 from styleg1_ros.run import Spin, run_node
 from tracker_node.controller import Command, Mode, TrackingController
-from tracker_node.latency import LatencyStats
+from tracker_node.latency import LatencyStats, stale_after_s
 
 
 
@@ -57,6 +58,9 @@ class Trial:
         self.ignored_states = 0  # states from before the trial's reset, or older than the last one
         self.splices: list[dict] = []  # live changes taken (UpdateReference)
         self.min_reset_count = 0  # the bridge's reset_count from the trial's reset on
+
+
+STATE_GAP_WINDOW = 25  # the lockstep bridge's pace: the median of the last 25 gaps between states
 
 
 @dataclass
@@ -81,7 +85,8 @@ class TrackerOptions:
     nice: int = option(-5, "realtime: nice value of the tracker's threads (negative needs privileges; refused -> "
                        "normal priority)", lo=-20, hi=19)
     cpus: list[int] = option([], "pin the tracker process to these CPUs (empty: no pinning)")
-    control_period: float = option(CONTROL_PERIOD_S, "s, the watchdog's period and the stale-state unit", lo=0.001, hi=1.0)
+    control_period: float = option(CONTROL_PERIOD_S, "s, the watchdog's period and the stale-state unit (lockstep: "
+                                   "or the bridge's own pace between states, when slower)", lo=0.001, hi=1.0)
     stale_periods: int = option(3, "control periods without state before the damped hold", lo=1, hi=1000)
     stale_abort_s: float = option(5.0, "end the trial after this long without state (a lost DDS sample is re-sent "
                                   "at the next reliable heartbeat, ~3 s)", lo=0.01, hi=600.0)
@@ -118,6 +123,9 @@ class TrackerNode(Node):
         self.seq = 0
         self.last_state_wall = time.monotonic()
         self.stale_reported = False
+        # wall time between consecutive states of the trials (lockstep: the bridge's pace sets the stale unit; kept
+        # across trials, as the bridge keeps its pace)
+        self.state_gaps: deque[float] = deque(maxlen=STATE_GAP_WINDOW)
         self.latency = LatencyStats()
         self.gc_pauses = GcPauses()
         self.resetting = False       # a goal's reset is in flight
@@ -357,6 +365,8 @@ class TrackerNode(Node):
         if not self._plausible(msg, trial, t):
             trial.ignored_states += 1
             return
+        if trial.started and not self.stale_reported:
+            self.state_gaps.append(entered - self.last_state_wall)
         self.last_state_wall = entered
         self.latency.state(entered, t)
         if self.stale_reported:
@@ -479,7 +489,8 @@ class TrackerNode(Node):
 
     def _watch(self, trial: Trial) -> None:
         silent = time.monotonic() - self.last_state_wall
-        if silent <= self.args.stale_periods * self.args.control_period:
+        if silent <= stale_after_s(self.args.mode, self.args.control_period, self.args.stale_periods,
+                                   self.state_gaps):
             return
         if not self.stale_reported:
             self.get_logger().warning(f"no robot state for {silent * 1e3:.0f} ms: holding with damping")
