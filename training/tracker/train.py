@@ -25,7 +25,7 @@ from training import distributed
 from training.tracker.env import EnvConfig, TrackingEnv
 from training.tracker.ppo import PPO, PPOConfig
 from tracker_node.policy import PolicyConfig, TrackerPolicy, save_policy, warm_start
-from training.tracker.rewards import RewardWeights
+from training.tracker.rewards import RewardWeights, Term
 from g1_robot.reference import G1Reference
 from tracker_node.reference import ReferenceBank
 
@@ -140,12 +140,13 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
           ppo_cfg: PPOConfig = PPOConfig(), env_overrides: dict | None = None, device: str | None = None,
           log=print, reset_std: float | None = None, init: Path | None = None, critic_warmup: int = 0,
           anchor_weights: tuple[float, float] | None = None, refit_every: int = 0,
-          anchor_scales: tuple[float, float] | None = None) -> dict:
+          anchor_scales: tuple[float, float] | None = None, alive_weight: float | None = None) -> dict:
     """PPO on ``refs`` into ``out`` (resumed from its checkpoint.pt); ``critic_warmup``: the run's first iterations
     train the value function alone (at lr 1e-3), for a warm start whose critic does not know the policy (a DAgger
     student's critic was never trained: PPO on its advantages degraded the policy's tracking); ``anchor_weights``:
     the anchor position and heading terms' weights (``RewardWeights.anchored``) for an anchor-observing policy,
-    ``anchor_scales`` their kernels' scales;
+    ``anchor_scales`` their kernels' scales; ``alive_weight``: the weight of the term paid for every step not
+    terminated (what a fall costs beside the tracking terms it ends; default the table's 0.03, scaled with the others);
     ``refit_every``: every that many iterations the env's velocity model is re-fitted to the policy's current gait
     (`velocity_estimator.OnlineRefit`), kept as ``estimator.pt`` in ``out`` and resumed from there."""
     d = distributed.init(device or device_default())
@@ -162,6 +163,8 @@ def train(refs: list[G1Reference], out: Path, iters: int, num_envs: int = 256, n
     if policy_cfg.anchor:  # the path is rewarded where it is observed
         env_cfg = replace(env_cfg, rewards=RewardWeights.anchored(*(anchor_weights or (0.12, 0.08)),
                                                                   *(anchor_scales or (None, None))))
+    if alive_weight is not None:
+        env_cfg = replace(env_cfg, rewards=replace(env_cfg.rewards, alive=Term(alive_weight, 0.0)))
     env_cfg = replace(env_cfg, **(env_overrides or {}))
     refit = None
     if refit_every > 0:
@@ -335,7 +338,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extra-refs", type=Path, nargs="*", default=[],
                     help="more reference folders (no split filter; --contents / --content-cluster / --clusters apply), "
                          "e.g. generated stylized references")
+    ap.add_argument("--alive-weight", type=float, default=None, metavar="W",
+                    help="weight of the reward paid for every step not terminated (the table's 0.03 by default, "
+                         "scaled with the other terms under --anchor): raised, a fall costs more against the "
+                         "tracking terms it ends")
     args = ap.parse_args(argv)
+    if args.alive_weight is not None and not 0.0 <= args.alive_weight <= 1.0:
+        ap.error(f"--alive-weight {args.alive_weight}: between 0 and 1")
     if args.anchor_scales and (not args.anchor or min(args.anchor_scales) <= 0):
         ap.error(f"--anchor-scales {args.anchor_scales}: positive, with --anchor")
     if args.anchor_weights and not args.anchor:
@@ -366,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
     last = train(refs, args.out, args.iters, args.num_envs, args.threads, args.seed, args.save_every,
                  PolicyConfig(use_preview=not args.no_preview, anchor=args.anchor), device=args.device, reset_std=args.reset_std,
                  init=args.init, critic_warmup=args.critic_warmup, anchor_weights=args.anchor_weights,
-                 refit_every=args.refit_estimator, anchor_scales=args.anchor_scales,
+                 refit_every=args.refit_estimator, anchor_scales=args.anchor_scales, alive_weight=args.alive_weight,
                  env_overrides={"anchor_error": args.anchor_termination, "estimator": args.estimator,
                                 "adaptive_refs": args.adaptive_refs})
     print(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in last.items()}))
