@@ -11,8 +11,8 @@ frames before each splice must be the running reference's, and the largest joint
 must stay within 1.25x the running reference's own largest frame-to-frame step (measured: 0.66-1.07x over 18 splice
 frames of two walks offline, reports/evaluation/live_change.md). Bad change requests (no trial, NaN or out-of-range
 values, an unknown style, a splice the tracker has committed to) are refused with a message and the graph keeps
-serving. The tracker never holds the robot for a stale state there: its stale unit in lockstep is the bridge's
-own pace between states when that is slower than the control period.
+serving. The tracker holds the robot for a stale state only for a state later than 3x the bridge's own pace (its
+stale unit in lockstep when that pace is slower than the control period): at most 2 holds in the walk.
 """
 from __future__ import annotations
 
