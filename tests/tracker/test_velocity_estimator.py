@@ -103,8 +103,9 @@ def test_the_learned_estimate_follows_held_out_walks_better_than_leg_odometry(he
 
 
 def test_collect_train_evaluate_learns_from_scratch(tmp_path, held_out_walks):
-    """The three steps end to end on three walks with a tiny run: the data hold the ticks, the trained model's
-    validation error falls below its first epoch's, and it loads and evaluates."""
+    """The three steps end to end on three walks with a tiny run: the data hold the ticks, the trained model's best
+    validation error is at least 10 % below its first epoch's (measured: 0.115 -> 0.090), and it loads and
+    evaluates."""
     from styleg1_common.paths import deployed_tracker_policy
     from training.tracker import velocity_estimator as ve
 
@@ -118,9 +119,12 @@ def test_collect_train_evaluate_learns_from_scratch(tmp_path, held_out_walks):
         assert n == len(files)
     data = ve.load_rollouts(tmp_path / "train.npz")
     assert len(data) == 2 and all(len(r["time"]) == len(r["q"]) > 100 for r in data)
+    # batches of 64 of the ~520 ticks: ~50 updates in all (at the default 512, one or two per epoch left the
+    # validation error where the first epoch put it, to the last digit, on one machine of two)
     meta = ve.train(tmp_path / "train.npz", tmp_path / "val.npz", tmp_path / "v.pt", history=4, hidden=(32,),
-                    epochs=6)
-    assert meta["best_val_mse"] < meta["curve"][0]["val_mse"]
+                    epochs=6, batch=64)
+    print([round(c["val_mse"], 4) for c in meta["curve"]])
+    assert meta["best_val_mse"] < 0.9 * meta["curve"][0]["val_mse"]
     vm = VelocityModel.from_checkpoint(tmp_path / "v.pt")
     assert vm.history == 4
     out = ve.evaluate(tmp_path / "v.pt", tmp_path / "val.npz")
