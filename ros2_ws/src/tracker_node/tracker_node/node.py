@@ -10,7 +10,6 @@ import json
 import threading
 import time
 import traceback
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -123,9 +122,6 @@ class TrackerNode(Node):
         self.seq = 0
         self.last_state_wall = time.monotonic()
         self.stale_reported = False
-        # wall time between consecutive states of the trials (lockstep: the bridge's pace sets the stale unit; kept
-        # across trials, as the bridge keeps its pace)
-        self.state_gaps: deque[float] = deque(maxlen=STATE_GAP_WINDOW)
         self.latency = LatencyStats()
         self.gc_pauses = GcPauses()
         self.resetting = False       # a goal's reset is in flight
@@ -365,8 +361,6 @@ class TrackerNode(Node):
         if not self._plausible(msg, trial, t):
             trial.ignored_states += 1
             return
-        if trial.started and not self.stale_reported:
-            self.state_gaps.append(entered - self.last_state_wall)
         self.last_state_wall = entered
         self.latency.state(entered, t)
         if self.stale_reported:
@@ -489,8 +483,9 @@ class TrackerNode(Node):
 
     def _watch(self, trial: Trial) -> None:
         silent = time.monotonic() - self.last_state_wall
+        # lockstep: the bridge's pace from the trial's own state gaps (the latency figures record them)
         if silent <= stale_after_s(self.args.mode, self.args.control_period, self.args.stale_periods,
-                                   self.state_gaps):
+                                   self.latency.gap[-STATE_GAP_WINDOW:]):
             return
         if not self.stale_reported:
             self.get_logger().warning(f"no robot state for {silent * 1e3:.0f} ms: holding with damping")
